@@ -1,0 +1,8 @@
+find_package(benchmark REQUIRED)
+file(GLOB FGN_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(src ${FGN_BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(fgn_${name} ${src})
+  target_link_libraries(fgn_${name} PRIVATE fgn_core benchmark::benchmark)
+  target_include_directories(fgn_${name} PRIVATE ${CMAKE_SOURCE_DIR}/host ${CMAKE_CURRENT_SOURCE_DIR})
+endforeach()

@@ -1,0 +1,88 @@
+// CUDA runtime wrappers behind Buffer and Context (see include/fgn/detail/runtime.hpp).
+#include <cuda_runtime.h>
+
+#include <string>
+
+#include "cuda_check.cuh"
+#include "fgn/detail/runtime.hpp"
+
+namespace fgn::detail::cuda {
+
+bool device_available() noexcept {
+  int n = 0;
+  const cudaError_t e = cudaGetDeviceCount(&n);
+  if (e != cudaSuccess) {
+    cudaGetLastError();  // clear the sticky "no device / no driver" state
+    return false;
+  }
+  return n > 0;
+}
+
+std::string device_description() {
+  int dev = 0;
+  FGN_CUDA_CHECK(cudaGetDevice(&dev));
+  cudaDeviceProp p{};
+  FGN_CUDA_CHECK(cudaGetDeviceProperties(&p, dev));
+  int driver = 0;
+  cudaDriverGetVersion(&driver);
+  return concat(p.name, ", ", p.totalGlobalMem / (1024 * 1024), " MiB, sm_", p.major, p.minor, ", ",
+                p.multiProcessorCount, " SMs, driver CUDA ", driver / 1000, ".", (driver % 1000) / 10);
+}
+
+void* device_allocate(std::size_t bytes) {
+  void* p = nullptr;
+  const cudaError_t e = cudaMalloc(&p, bytes);
+  if (e != cudaSuccess) {
+    cudaGetLastError();
+    std::size_t free_b = 0, total_b = 0;
+    cudaMemGetInfo(&free_b, &total_b);
+    throw DeviceError(concat("GPU memory allocation of ", bytes / (1024.0 * 1024.0), " MiB failed (",
+                             cudaGetErrorString(e), "); free ", free_b / (1024.0 * 1024.0), " of ",
+                             total_b / (1024.0 * 1024.0), " MiB"));
+  }
+  return p;
+}
+
+void device_free(void* ptr) noexcept { cudaFree(ptr); }
+
+void* host_pinned_allocate(std::size_t bytes) {
+  void* p = nullptr;
+  FGN_CUDA_CHECK(cudaMallocHost(&p, bytes));
+  return p;
+}
+
+void host_pinned_free(void* ptr) noexcept { cudaFreeHost(ptr); }
+
+void copy_bytes(void* dst, const void* src, std::size_t bytes, StreamHandle stream) {
+  if (stream) {
+    FGN_CUDA_CHECK(cudaMemcpyAsync(dst, src, bytes, cudaMemcpyDefault, to_stream(stream)));
+  } else {
+    FGN_CUDA_CHECK(cudaMemcpy(dst, src, bytes, cudaMemcpyDefault));
+  }
+}
+
+void fill_bytes(void* dst, int value, std::size_t bytes, StreamHandle stream) {
+  if (stream) {
+    FGN_CUDA_CHECK(cudaMemsetAsync(dst, value, bytes, to_stream(stream)));
+  } else {
+    FGN_CUDA_CHECK(cudaMemset(dst, value, bytes));
+  }
+}
+
+StreamHandle stream_create() {
+  if (!device_available()) throw Error("no usable CUDA GPU: cannot create a CUDA context");
+  cudaStream_t s = nullptr;
+  // A blocking stream: plain (stream-less) copies on the legacy default stream wait for its work.
+  FGN_CUDA_CHECK(cudaStreamCreate(&s));
+  return s;
+}
+
+void stream_destroy(StreamHandle s) noexcept { cudaStreamDestroy(to_stream(s)); }
+
+void stream_synchronize(StreamHandle s) { FGN_CUDA_CHECK(cudaStreamSynchronize(to_stream(s))); }
+
+void memory_info(std::size_t& free_bytes, std::size_t& total_bytes) {
+  FGN_CUDA_CHECK(cudaMemGetInfo(&free_bytes, &total_bytes));
+}
+
+}  // namespace fgn::detail::cuda

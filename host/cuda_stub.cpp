@@ -1,0 +1,26 @@
+// Device runtime functions of a build without CUDA: every call explains that there is no CUDA backend.
+#include <string>
+
+#include "fgn/detail/runtime.hpp"
+#include "fgn/error.hpp"
+
+namespace fgn::detail::cuda {
+
+namespace {
+[[noreturn]] void no_cuda() { no_cuda_backend(); }
+}  // namespace
+
+bool device_available() noexcept { return false; }
+std::string device_description() { return "no CUDA backend in this build"; }
+void* device_allocate(std::size_t) { no_cuda(); }
+void device_free(void*) noexcept {}
+void* host_pinned_allocate(std::size_t) { no_cuda(); }
+void host_pinned_free(void*) noexcept {}
+void copy_bytes(void*, const void*, std::size_t, StreamHandle) { no_cuda(); }
+void fill_bytes(void*, int, std::size_t, StreamHandle) { no_cuda(); }
+StreamHandle stream_create() { no_cuda(); }
+void stream_destroy(StreamHandle) noexcept {}
+void stream_synchronize(StreamHandle) { no_cuda(); }
+void memory_info(std::size_t&, std::size_t&) { no_cuda(); }
+
+}  // namespace fgn::detail::cuda

@@ -1,0 +1,42 @@
+// Backend entry points of the neighbour search (host/neighbor_search_cpu.cpp, cuda/neighbor_search_cuda.cu).
+#pragma once
+
+#include <cstdint>
+
+#include "fgn/context.hpp"
+#include "fgn/detail/grid.hpp"
+#include "fgn/vec3.hpp"
+
+namespace fgn::detail {
+
+struct BinArrays {
+  std::uint32_t* keys;          // n
+  std::uint32_t* keys_sorted;   // n
+  std::uint32_t* order;         // n
+  std::uint32_t* order_sorted;  // n: local index of the k-th point in cell order
+  std::uint32_t* cell_begin;    // num_cells + 1
+  Float4* points_sorted;        // n
+};
+
+namespace cpu {
+void bin_points(const GridSpec& spec, const Vec3* points, std::uint32_t n, std::uint32_t index_offset, BinArrays a);
+// counts[i] = number of neighbours of query i; returns their sum.
+unsigned long long count_neighbors(const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset,
+                                   float r2, std::uint32_t* counts);
+void fill_neighbors(const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset, float r2,
+                    const std::uint32_t* offsets, std::uint32_t* indices);
+}  // namespace cpu
+
+namespace cuda {
+void bin_points(Context& ctx, const GridSpec& spec, const Vec3* points, std::uint32_t n, std::uint32_t index_offset,
+                BinArrays a);
+// Writes counts and their sum (into *total, device memory), and the exclusive scan of counts into
+// offsets (nq + 1 entries). Enqueued only.
+void count_and_scan_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq,
+                              std::uint32_t q_offset, float r2, std::uint32_t* counts, std::uint32_t* offsets,
+                              unsigned long long* total);
+void fill_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset,
+                    float r2, const std::uint32_t* offsets, std::uint32_t* indices);
+}  // namespace cuda
+
+}  // namespace fgn::detail

@@ -1,0 +1,54 @@
+// Raw memory and stream functions behind Buffer and Context. Implemented for the host in
+// host/memory.cpp and for the device in cuda/runtime_cuda.cu (or host/cuda_stub.cpp when the build
+// has no CUDA, where every device function throws fgn::Error).
+#pragma once
+
+#include <cstddef>
+#include <string>
+
+#include "fgn/backend.hpp"
+
+namespace fgn::detail {
+
+// Opaque stream handle: a cudaStream_t on the CUDA backend, nullptr on the CPU backend.
+using StreamHandle = void*;
+
+void* allocate(std::size_t bytes, MemorySpace space);
+void deallocate(void* ptr, MemorySpace space) noexcept;
+// Copies bytes between any two spaces. With a stream, the copy is enqueued on it (asynchronous where
+// the runtime allows); without one (nullptr), the call returns when the copy is done.
+void copy_bytes(void* dst, MemorySpace dst_space, const void* src, MemorySpace src_space, std::size_t bytes,
+                StreamHandle stream = nullptr);
+void fill_bytes(void* dst, MemorySpace space, int value, std::size_t bytes, StreamHandle stream = nullptr);
+
+namespace cuda {
+bool device_available() noexcept;
+std::string device_description();
+void* device_allocate(std::size_t bytes);
+void device_free(void* ptr) noexcept;
+void* host_pinned_allocate(std::size_t bytes);
+void host_pinned_free(void* ptr) noexcept;
+void copy_bytes(void* dst, const void* src, std::size_t bytes, StreamHandle stream);  // cudaMemcpyDefault
+void fill_bytes(void* dst, int value, std::size_t bytes, StreamHandle stream);
+StreamHandle stream_create();
+void stream_destroy(StreamHandle s) noexcept;
+void stream_synchronize(StreamHandle s);
+// Free and total device memory in bytes.
+void memory_info(std::size_t& free_bytes, std::size_t& total_bytes);
+}  // namespace cuda
+
+}  // namespace fgn::detail
+
+namespace fgn::detail {
+// Thrown where a CUDA operation is reached in a build without the CUDA backend.
+[[noreturn]] void no_cuda_backend();
+}  // namespace fgn::detail
+
+// Calls a function of the CUDA backend; in a build without CUDA the call is replaced by an error,
+// so dispatching code links in both builds. (A Context for Backend::cuda cannot be created in such a
+// build, so this is reached only through a programming error.)
+#if defined(FGN_HAVE_CUDA)
+#define FGN_CUDA_CALL(...) __VA_ARGS__
+#else
+#define FGN_CUDA_CALL(...) ::fgn::detail::no_cuda_backend()
+#endif

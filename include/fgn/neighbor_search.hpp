@@ -1,0 +1,101 @@
+// Fixed-radius neighbour search on a uniform grid (cell size = search radius), both backends.
+//
+// A CellGrid bins one point set: cell keys, a stable sort by key (CUB radix sort on the GPU, a
+// counting sort on the CPU — the same permutation), and the first point of every cell. Static sets
+// (walls) are binned once and reused; moving sets are binned again each step. find_neighbors then
+// builds an exact compressed-sparse-row list by count → scan → fill: no cap per particle, nothing
+// truncated. Rows follow the query order, entries are global particle indices.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <initializer_list>
+#include <vector>
+
+#include "fgn/buffer.hpp"
+#include "fgn/context.hpp"
+#include "fgn/detail/grid.hpp"
+#include "fgn/span.hpp"
+#include "fgn/vec3.hpp"
+
+namespace fgn {
+
+// A grid over the box [lo, hi] answering queries up to `radius`. When the box would need more than
+// max_cells cells (a sparse or runaway point set), cells are enlarged: the search stays exact and
+// memory stays bounded. Points outside the box are still found (see detail/grid.hpp).
+GridSpec make_grid(Vec3 lo, Vec3 hi, float radius, std::size_t max_cells = std::size_t{1} << 25);
+
+// One binned point set.
+class CellGrid {
+ public:
+  explicit CellGrid(MemorySpace space = MemorySpace::host);
+  CellGrid(MemorySpace space, const GridSpec& spec);
+  CellGrid(CellGrid&&) noexcept = default;
+  CellGrid& operator=(CellGrid&&) noexcept = default;
+
+  void set_spec(const GridSpec& spec);
+  const GridSpec& spec() const { return spec_; }
+
+  // Bins the points; point i gets the global index index_offset + i. Enqueues on ctx's stream.
+  void bin_async(Context& ctx, Span<const Vec3> points, std::uint32_t index_offset);
+
+  std::size_t size() const { return count_; }
+  std::uint32_t index_offset() const { return index_offset_; }
+  bool is_binned() const { return binned_; }
+  // Local indices (0 .. size) of the points in cell order: a permutation that groups each cell's points.
+  Span<const std::uint32_t> sorted_order() const { return {order_sorted_.data(), count_}; }
+  Span<const std::uint32_t> cell_begin() const { return cell_begin_.view(); }
+  detail::GridView view() const;
+  std::size_t memory_bytes() const;
+
+ private:
+  GridSpec spec_;
+  MemorySpace space_;
+  std::size_t count_ = 0;
+  std::uint32_t index_offset_ = 0;
+  bool binned_ = false;
+  Buffer<std::uint32_t> keys_, keys_sorted_, order_, order_sorted_, cell_begin_;
+  Buffer<Float4> points_sorted_;
+};
+
+// Query points; query i is the particle with global index index_offset + i (so it is not listed as its
+// own neighbour), or no particle at all when index_offset is no_index.
+struct QueryPoints {
+  Span<const Vec3> points;
+  std::uint32_t index_offset = no_index;
+};
+
+class NeighborList;
+void find_neighbors(Context& ctx, QueryPoints queries, float radius, std::initializer_list<const CellGrid*> grids,
+                    NeighborList& out);
+
+// Neighbour lists in compressed sparse rows: the neighbours of query i are
+// indices[offsets[i] .. offsets[i+1]).
+class NeighborList {
+ public:
+  explicit NeighborList(MemorySpace space = MemorySpace::host);
+
+  std::size_t num_rows() const { return rows_; }
+  std::size_t num_entries() const { return entries_; }
+  float radius() const { return radius_; }
+  Span<const std::uint32_t> offsets() const { return {offsets_.data(), rows_ + 1}; }
+  Span<const std::uint32_t> indices() const { return {indices_.data(), entries_}; }
+  std::size_t memory_bytes() const { return (offsets_.capacity() + indices_.capacity() + counts_.capacity()) * 4; }
+  // Copies the rows to the host (for tests and tools).
+  std::vector<std::vector<std::uint32_t>> rows_to_host() const;
+
+ private:
+  friend void find_neighbors(Context&, QueryPoints, float, std::initializer_list<const CellGrid*>, NeighborList&);
+  Buffer<std::uint32_t> counts_, offsets_, indices_;
+  Buffer<unsigned long long> total_;
+  std::size_t rows_ = 0, entries_ = 0;
+  float radius_ = 0.f;
+};
+
+// Every point j of the grids with distance2(x_i, x_j) < radius² (strict) and j != i, for each query
+// i; within a row, grid by grid in the order given, each in cell order. Returns when the list is
+// complete (one synchronisation, to size it). Every grid must support the radius.
+void find_neighbors(Context& ctx, QueryPoints queries, float radius, std::initializer_list<const CellGrid*> grids,
+                    NeighborList& out);
+
+}  // namespace fgn

@@ -1,0 +1,303 @@
+// Neighbour search: against an O(N²) brute force (exact equality of neighbour sets), CPU against CUDA
+// (identical lists, entry for entry), and the edge cases of the grid.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "fgn/context.hpp"
+#include "fgn/error.hpp"
+#include "fgn/neighbor_search.hpp"
+#include "test_util.hpp"
+
+namespace fgn {
+namespace {
+
+using Rows = std::vector<std::vector<std::uint32_t>>;
+
+// The predicate of the search, evaluated on every pair. `sets` are (points, index offset) pairs.
+Rows brute_force(const std::vector<Vec3>& queries, std::uint32_t q_offset,
+                 const std::vector<std::pair<const std::vector<Vec3>*, std::uint32_t>>& sets, float radius) {
+  const float r2 = radius * radius;
+  Rows rows(queries.size());
+  for (std::size_t i = 0; i < queries.size(); ++i) {
+    const std::uint32_t self = q_offset == no_index ? no_index : q_offset + static_cast<std::uint32_t>(i);
+    for (const auto& [pts, off] : sets)
+      for (std::size_t j = 0; j < pts->size(); ++j) {
+        const std::uint32_t gj = off + static_cast<std::uint32_t>(j);
+        if (gj != self && distance2((*pts)[j], queries[i]) < r2) rows[i].push_back(gj);
+      }
+  }
+  test::sort_rows(rows);
+  return rows;
+}
+
+struct Box {
+  Vec3 lo, hi;
+};
+Box bounds_of(const std::vector<Vec3>& p) {
+  Box b{{1e30f, 1e30f, 1e30f}, {-1e30f, -1e30f, -1e30f}};
+  for (const auto& x : p) {
+    b.lo = {std::min(b.lo.x, x.x), std::min(b.lo.y, x.y), std::min(b.lo.z, x.z)};
+    b.hi = {std::max(b.hi.x, x.x), std::max(b.hi.y, x.y), std::max(b.hi.z, x.z)};
+  }
+  return b;
+}
+
+// Self-query of one point set on the given backend; returns the rows as built (not sorted).
+Rows self_neighbors(Backend backend, const std::vector<Vec3>& pts, float radius, const GridSpec& spec) {
+  Context ctx(backend);
+  auto dev = Buffer<Vec3>::from_host(pts, ctx.space());
+  CellGrid grid(ctx.space(), spec);
+  grid.bin_async(ctx, dev.view(), 0);
+  NeighborList list(ctx.space());
+  find_neighbors(ctx, {dev.view(), 0}, radius, {&grid}, list);
+  return list.rows_to_host();
+}
+
+TEST(NeighborSearch, MakeGridCoversBoxAndSupportsRadius) {
+  const GridSpec g = make_grid({-1.f, 0.f, 2.f}, {1.f, 0.5f, 2.f}, 0.1f);
+  EXPECT_TRUE(g.supports_radius(0.1f));
+  EXPECT_FALSE(g.supports_radius(0.1001f));
+  EXPECT_EQ(g.dims[0], 20);  // floor(2 / (0.1 (1 + 1e-5))) + 1
+  EXPECT_EQ(g.dims[2], 1);
+  EXPECT_GE(g.cell_size, 0.1);
+}
+
+TEST(NeighborSearch, MakeGridBoundsCellCount) {
+  // A runaway point far away would need 1e12 cells at this radius: cells grow instead.
+  const GridSpec g = make_grid({0.f, 0.f, 0.f}, {1e4f, 1e4f, 1e4f}, 0.1f, 1u << 20);
+  EXPECT_LE(g.num_cells(), std::size_t{1} << 20);
+  EXPECT_TRUE(g.supports_radius(0.1f));
+}
+
+TEST(NeighborSearch, MakeGridRejectsBadRadius) {
+  EXPECT_THROW(make_grid({0, 0, 0}, {1, 1, 1}, 0.f), Error);
+  EXPECT_THROW(make_grid({0, 0, 0}, {1, 1, 1}, -1.f), Error);
+  EXPECT_THROW(make_grid({0, 0, 0}, {1, 1, 1}, std::numeric_limits<float>::quiet_NaN()), Error);
+}
+
+class NeighborSearchCpu : public ::testing::TestWithParam<float> {};
+
+TEST_P(NeighborSearchCpu, RandomPointsMatchBruteForce) {
+  const float radius = GetParam();
+  // Negative coordinates included.
+  const auto pts = test::random_points(3000, {-0.7f, -0.3f, -1.1f}, {0.6f, 0.4f, 0.2f}, 7);
+  const Box b = bounds_of(pts);
+  const Rows expect = brute_force(pts, 0, {{&pts, 0}}, radius);
+  Rows got = self_neighbors(Backend::cpu, pts, radius, make_grid(b.lo, b.hi, radius));
+  test::sort_rows(got);
+  EXPECT_EQ(got, expect);
+  std::size_t total = 0;
+  for (const auto& r : expect) total += r.size();
+  EXPECT_GT(total, 200u);  // the case is not vacuous
+}
+
+INSTANTIATE_TEST_SUITE_P(Radii, NeighborSearchCpu, ::testing::Values(0.02f, 0.05f, 0.105f, 0.155f, 0.4f));
+
+TEST(NeighborSearch, LatticeOnCellFacesMatchesBruteForce) {
+  // Spacing equal to the cell size puts every point exactly on a cell face, and with radius = 2.1 l0
+  // many pairs sit at distances close to the radius.
+  const float l0 = 0.05f;
+  auto pts = test::lattice_points(12, 9, 7, l0, {-0.3f, -0.2f, -0.1f});
+  const Box b = bounds_of(pts);
+  for (float radius : {l0 * 2.1f, l0 * 1.0f, l0 * 3.1f, l0 * 0.92f}) {
+    const GridSpec spec = make_grid(b.lo, b.hi, radius);
+    Rows got = self_neighbors(Backend::cpu, pts, radius, spec);
+    test::sort_rows(got);
+    EXPECT_EQ(got, brute_force(pts, 0, {{&pts, 0}}, radius)) << "radius " << radius;
+  }
+}
+
+TEST(NeighborSearch, LatticeCountsAreThePhysicalOnes) {
+  // On a cubic lattice an interior point has 32 neighbours within 2.1 l0 and 122 within 3.1 l0.
+  const float l0 = 0.05f;
+  auto pts = test::lattice_points(9, 9, 9, l0);
+  const Box b = bounds_of(pts);
+  const std::size_t centre = (4 * 9 + 4) * 9 + 4;
+  EXPECT_EQ(self_neighbors(Backend::cpu, pts, 2.1f * l0, make_grid(b.lo, b.hi, 2.1f * l0))[centre].size(), 32u);
+  EXPECT_EQ(self_neighbors(Backend::cpu, pts, 3.1f * l0, make_grid(b.lo, b.hi, 3.1f * l0))[centre].size(), 122u);
+}
+
+TEST(NeighborSearch, PointsOutsideTheGridAreFound) {
+  // The grid covers only the middle of the cloud; points beyond it are clamped into edge cells.
+  const auto pts = test::random_points(2000, {-1.f, -1.f, -1.f}, {1.f, 1.f, 1.f}, 11);
+  const float radius = 0.15f;
+  const GridSpec spec = make_grid({-0.3f, -0.3f, -0.3f}, {0.3f, 0.3f, 0.3f}, radius);
+  Rows got = self_neighbors(Backend::cpu, pts, radius, spec);
+  test::sort_rows(got);
+  EXPECT_EQ(got, brute_force(pts, 0, {{&pts, 0}}, radius));
+}
+
+TEST(NeighborSearch, SingleEmptyAndCoincidentPoints) {
+  const GridSpec spec = make_grid({0, 0, 0}, {1, 1, 1}, 0.1f);
+  EXPECT_EQ(self_neighbors(Backend::cpu, {}, 0.1f, spec).size(), 0u);
+  const Rows one = self_neighbors(Backend::cpu, {{0.5f, 0.5f, 0.5f}}, 0.1f, spec);
+  ASSERT_EQ(one.size(), 1u);
+  EXPECT_TRUE(one[0].empty());
+  // Two particles at the same place are neighbours of each other (distance 0 < r), never of themselves.
+  Rows two = self_neighbors(Backend::cpu, {{0.2f, 0.2f, 0.2f}, {0.2f, 0.2f, 0.2f}}, 0.1f, spec);
+  EXPECT_EQ(two, (Rows{{1}, {0}}));
+}
+
+TEST(NeighborSearch, NonFinitePositionsHaveNoNeighbours) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::vector<Vec3> pts{{0.1f, 0.1f, 0.1f}, {nan, 0.1f, 0.1f}, {0.12f, 0.1f, 0.1f}, {1e30f, -1e30f, 0.f}};
+  Rows got = self_neighbors(Backend::cpu, pts, 0.1f, make_grid({0, 0, 0}, {1, 1, 1}, 0.1f));
+  EXPECT_EQ(got, (Rows{{2}, {}, {0}, {}}));
+}
+
+TEST(NeighborSearch, RadiusLargerThanCellIsAnError) {
+  Context ctx(Backend::cpu);
+  const std::vector<Vec3> pts{{0, 0, 0}};
+  auto buf = Buffer<Vec3>::from_host(pts, ctx.space());
+  CellGrid grid(ctx.space(), make_grid({0, 0, 0}, {1, 1, 1}, 0.1f));
+  grid.bin_async(ctx, buf.view(), 0);
+  NeighborList list(ctx.space());
+  EXPECT_THROW(find_neighbors(ctx, {buf.view(), 0}, 0.2f, {&grid}, list), Error);
+}
+
+// Fluid queried against a static boundary grid and a moving fluid grid, with the index layout of a
+// ParticleSet (boundary first, fluid after); then a second, smaller radius on the same grids.
+Rows two_set_query(Backend backend, const std::vector<Vec3>& boundary, const std::vector<Vec3>& fluid, float radius,
+                   const GridSpec& spec) {
+  Context ctx(backend);
+  auto b = Buffer<Vec3>::from_host(boundary, ctx.space());
+  auto f = Buffer<Vec3>::from_host(fluid, ctx.space());
+  CellGrid gb(ctx.space(), spec), gf(ctx.space(), spec);
+  const auto nb = static_cast<std::uint32_t>(boundary.size());
+  gb.bin_async(ctx, b.view(), 0);
+  gf.bin_async(ctx, f.view(), nb);
+  NeighborList list(ctx.space());
+  find_neighbors(ctx, {f.view(), nb}, radius, {&gb, &gf}, list);
+  return list.rows_to_host();
+}
+
+TEST(NeighborSearch, SeveralSetsAndRadii) {
+  const auto boundary = test::lattice_points(20, 20, 2, 0.05f, {0.f, 0.f, -0.05f});
+  const auto fluid = test::random_points(1500, {0.f, 0.f, 0.f}, {0.95f, 0.95f, 0.4f}, 3);
+  std::vector<Vec3> all = boundary;
+  all.insert(all.end(), fluid.begin(), fluid.end());
+  const Box b = bounds_of(all);
+  const GridSpec spec = make_grid(b.lo, b.hi, 0.155f);
+  const auto nb = static_cast<std::uint32_t>(boundary.size());
+  for (float radius : {0.155f, 0.105f}) {
+    Rows got = two_set_query(Backend::cpu, boundary, fluid, radius, spec);
+    test::sort_rows(got);
+    EXPECT_EQ(got, brute_force(fluid, nb, {{&boundary, 0}, {&fluid, nb}}, radius)) << "radius " << radius;
+  }
+}
+
+TEST(NeighborSearch, QueriesAgainstAnotherSet) {
+  const auto data = test::random_points(800, {0, 0, 0}, {1, 1, 1}, 5);
+  const auto queries = test::random_points(300, {-0.1f, -0.1f, -0.1f}, {1.1f, 1.1f, 1.1f}, 6);
+  Context ctx(Backend::cpu);
+  auto d = Buffer<Vec3>::from_host(data, ctx.space());
+  auto q = Buffer<Vec3>::from_host(queries, ctx.space());
+  CellGrid grid(ctx.space(), make_grid({0, 0, 0}, {1, 1, 1}, 0.12f));
+  grid.bin_async(ctx, d.view(), 0);
+  NeighborList list(ctx.space());
+  find_neighbors(ctx, {q.view(), no_index}, 0.12f, {&grid}, list);
+  Rows got = list.rows_to_host();
+  test::sort_rows(got);
+  EXPECT_EQ(got, brute_force(queries, no_index, {{&data, 0}}, 0.12f));
+}
+
+TEST(NeighborSearch, BinningIsAStablePermutationByCell) {
+  const auto pts = test::random_points(1000, {0, 0, 0}, {1, 1, 1}, 9);
+  Context ctx(Backend::cpu);
+  auto d = Buffer<Vec3>::from_host(pts, ctx.space());
+  const GridSpec spec = make_grid({0, 0, 0}, {1, 1, 1}, 0.1f);
+  CellGrid grid(ctx.space(), spec);
+  grid.bin_async(ctx, d.view(), 0);
+  const auto order = grid.sorted_order();
+  std::vector<bool> seen(pts.size(), false);
+  std::uint32_t prev_key = 0;
+  for (std::size_t k = 0; k < order.size(); ++k) {
+    ASSERT_LT(order[k], pts.size());
+    ASSERT_FALSE(seen[order[k]]);
+    seen[order[k]] = true;
+    const std::uint32_t key = detail::cell_index(spec, detail::cell_of(spec, pts[order[k]]));
+    ASSERT_GE(key, prev_key);
+    if (k > 0 && key == prev_key) {
+      ASSERT_GT(order[k], order[k - 1]);  // stable within a cell
+    }
+    prev_key = key;
+  }
+}
+
+// ---- CUDA against CPU -----------------------------------------------------------------------------
+
+TEST(NeighborSearchCuda, IdenticalToCpuOnRandomPoints) {
+  FGN_REQUIRE_CUDA();
+  const auto pts = test::random_points(20000, {-1.f, -0.5f, -0.2f}, {1.f, 0.5f, 0.8f}, 21);
+  const Box b = bounds_of(pts);
+  for (float radius : {0.03f, 0.06f}) {
+    const GridSpec spec = make_grid(b.lo, b.hi, radius);
+    const Rows cpu = self_neighbors(Backend::cpu, pts, radius, spec);
+    const Rows gpu = self_neighbors(Backend::cuda, pts, radius, spec);
+    EXPECT_EQ(gpu, cpu) << "radius " << radius;  // same order, not only the same sets
+  }
+}
+
+TEST(NeighborSearchCuda, IdenticalToCpuOnLatticeFacesAndOutsideTheGrid) {
+  FGN_REQUIRE_CUDA();
+  const float l0 = 0.05f;
+  const auto pts = test::lattice_points(30, 20, 15, l0, {-0.5f, -0.5f, -0.05f});
+  const Box b = bounds_of(pts);
+  for (float radius : {2.1f * l0, 3.1f * l0}) {
+    const GridSpec full = make_grid(b.lo, b.hi, radius);
+    EXPECT_EQ(self_neighbors(Backend::cuda, pts, radius, full), self_neighbors(Backend::cpu, pts, radius, full));
+    const GridSpec part = make_grid({0.f, 0.f, 0.f}, {0.3f, 0.2f, 0.2f}, radius);
+    Rows gpu = self_neighbors(Backend::cuda, pts, radius, part);
+    EXPECT_EQ(gpu, self_neighbors(Backend::cpu, pts, radius, part));
+    test::sort_rows(gpu);
+    EXPECT_EQ(gpu, brute_force(pts, 0, {{&pts, 0}}, radius));
+  }
+}
+
+TEST(NeighborSearchCuda, SeveralSetsMatchCpu) {
+  FGN_REQUIRE_CUDA();
+  const auto boundary = test::lattice_points(40, 30, 3, 0.05f, {0.f, 0.f, -0.1f});
+  const auto fluid = test::random_points(5000, {0.f, 0.f, 0.f}, {1.95f, 1.45f, 0.5f}, 4);
+  std::vector<Vec3> all = boundary;
+  all.insert(all.end(), fluid.begin(), fluid.end());
+  const Box b = bounds_of(all);
+  const GridSpec spec = make_grid(b.lo, b.hi, 0.155f);
+  for (float radius : {0.155f, 0.105f})
+    EXPECT_EQ(two_set_query(Backend::cuda, boundary, fluid, radius, spec),
+              two_set_query(Backend::cpu, boundary, fluid, radius, spec));
+}
+
+TEST(NeighborSearchCuda, EdgeCases) {
+  FGN_REQUIRE_CUDA();
+  const GridSpec spec = make_grid({0, 0, 0}, {1, 1, 1}, 0.1f);
+  EXPECT_EQ(self_neighbors(Backend::cuda, {}, 0.1f, spec).size(), 0u);
+  EXPECT_EQ(self_neighbors(Backend::cuda, {{0.5f, 0.5f, 0.5f}}, 0.1f, spec), (Rows{{}}));
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::vector<Vec3> pts{{0.1f, 0.1f, 0.1f}, {nan, 0.1f, 0.1f}, {0.12f, 0.1f, 0.1f}, {1e30f, -1e30f, 0.f}};
+  EXPECT_EQ(self_neighbors(Backend::cuda, pts, 0.1f, spec), (Rows{{2}, {}, {0}, {}}));
+}
+
+TEST(NeighborSearchCuda, BinningMatchesCpu) {
+  FGN_REQUIRE_CUDA();
+  const auto pts = test::random_points(50000, {0, 0, 0}, {2, 1, 1}, 12);
+  const GridSpec spec = make_grid({0, 0, 0}, {2, 1, 1}, 0.07f);
+  std::vector<std::uint32_t> order[2], begin[2];
+  for (int b = 0; b < 2; ++b) {
+    Context ctx(b == 0 ? Backend::cpu : Backend::cuda);
+    auto d = Buffer<Vec3>::from_host(pts, ctx.space());
+    CellGrid grid(ctx.space(), spec);
+    grid.bin_async(ctx, d.view(), 5);
+    ctx.synchronize();
+    order[b].resize(pts.size());
+    detail::copy_bytes(order[b].data(), MemorySpace::host, grid.sorted_order().data(), ctx.space(), pts.size() * 4);
+    begin[b].resize(spec.num_cells() + 1);
+    detail::copy_bytes(begin[b].data(), MemorySpace::host, grid.cell_begin().data(), ctx.space(), begin[b].size() * 4);
+  }
+  EXPECT_EQ(order[1], order[0]);
+  EXPECT_EQ(begin[1], begin[0]);
+}
+
+}  // namespace
+}  // namespace fgn
