@@ -1,0 +1,10 @@
+// Subcommands of the fgn tool; each file host/cli/cmd_<name>.cpp adds one.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace fgn::cli {
+
+void add_devices_command(CLI::App& app);
+
+}  // namespace fgn::cli
