@@ -67,7 +67,9 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 add_library(fgn_options INTERFACE)
 target_compile_options(fgn_options INTERFACE
   $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow -ffp-contract=off>
-  $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -Xcompiler=-Wall,-ffp-contract=off>)
+  # .cu files include the shared headers whose CPU loops carry OpenMP pragmas; nvcc host passes do not
+  # run those loops, so the pragmas are ignored there.
+  $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -Xcompiler=-Wall,-Wno-unknown-pragmas,-ffp-contract=off>)
 if(FGN_SANITIZE)
   target_compile_options(fgn_options INTERFACE
     $<$<COMPILE_LANGUAGE:CXX>:-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined>)

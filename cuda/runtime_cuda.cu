@@ -86,3 +86,24 @@ void memory_info(std::size_t& free_bytes, std::size_t& total_bytes) {
 }
 
 }  // namespace fgn::detail::cuda
+
+namespace fgn::detail::cuda {
+
+void* event_create() {
+  cudaEvent_t e = nullptr;
+  FGN_CUDA_CHECK(cudaEventCreate(&e));
+  return e;
+}
+
+void event_destroy(void* e) noexcept { cudaEventDestroy(static_cast<cudaEvent_t>(e)); }
+
+void event_record(void* e, StreamHandle s) { FGN_CUDA_CHECK(cudaEventRecord(static_cast<cudaEvent_t>(e), to_stream(s))); }
+
+float event_elapsed_ms(void* start, void* end) {
+  FGN_CUDA_CHECK(cudaEventSynchronize(static_cast<cudaEvent_t>(end)));
+  float ms = 0.f;
+  FGN_CUDA_CHECK(cudaEventElapsedTime(&ms, static_cast<cudaEvent_t>(start), static_cast<cudaEvent_t>(end)));
+  return ms;
+}
+
+}  // namespace fgn::detail::cuda

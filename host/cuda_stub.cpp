@@ -22,5 +22,9 @@ StreamHandle stream_create() { no_cuda(); }
 void stream_destroy(StreamHandle) noexcept {}
 void stream_synchronize(StreamHandle) { no_cuda(); }
 void memory_info(std::size_t&, std::size_t&) { no_cuda(); }
+void* event_create() { no_cuda(); }
+void event_destroy(void*) noexcept {}
+void event_record(void*, StreamHandle) { no_cuda(); }
+float event_elapsed_ms(void*, void*) { no_cuda(); }
 
 }  // namespace fgn::detail::cuda

@@ -6,5 +6,6 @@
 namespace fgn::cli {
 
 void add_devices_command(CLI::App& app);
+void add_scene_command(CLI::App& app);
 
 }  // namespace fgn::cli

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", fgn::version_string);
   app.require_subcommand(1);
   fgn::cli::add_devices_command(app);
+  fgn::cli::add_scene_command(app);
 
   try {
     app.parse(argc, argv);

@@ -1,12 +1,13 @@
 // Scenes: the JSON description of a simulation (geometry, physics, solver and output settings) and
-// the particle set built from it. The format is documented in the README ("Scene files").
+// the particle set built from it. The format is documented in docs/scene_format.md ("Scene files").
 //
-// Geometry lives on one lattice of spacing l0: lattice points are integer multiples of l0 (plus
-// `lattice_origin`). Boxes are given by their physical faces, so a fluid box [0.025, 0.525] holds the
-// lattice points 0.05 … 0.50 (10 particles of volume l0³ each). Boundary particles are layered by
-// their depth below a surface, in units of l0: depth layer 1 … wall_layers are wall particles, the
-// next dummy_layers are dummy particles, deeper points are left out (they never come within the MPS
-// Laplacian radius 3.1 l0 of a fluid particle).
+// Geometry lives on one lattice of spacing l0: lattice points are lattice_origin + l0 (i, j, k) for
+// integers i, j, k. Boxes are given by their physical faces, so a fluid box [0.025, 0.525] holds the
+// lattice points 0.05 … 0.50 (10 particles of volume l0³ each): a lattice point p is inside [min, max)
+// on an axis when min − 10⁻⁴ l0 ≤ p < max − 10⁻⁴ l0. Boundary particles are layered by their depth
+// below a surface, in units of l0: depth layer 1 … wall_layers are wall particles, the next
+// dummy_layers are dummy particles, deeper points are left out (with 2 + 2 layers they never come
+// within the MPS Laplacian radius 3.1 l0 of a fluid particle).
 #pragma once
 
 #include <cstdint>
@@ -19,6 +20,7 @@
 
 namespace fgn {
 
+// Axis-aligned box given by its two corners (physical faces for geometry; min < max on every axis).
 struct Aabb {
   Vec3 min, max;
 };
@@ -35,14 +37,18 @@ struct PhysicalParameters {
 struct VelocitySpec {
   enum class Type { constant, uniform_random } type = Type::constant;
   Vec3 value{};           // constant
-  Vec3 min{}, max{};      // uniform_random: each component uniform in [min, max)
-  std::uint64_t seed = 0; // uniform_random
+  // uniform_random: component c of each particle is min.c + (max.c − min.c)·u with u ∈ [0, 1) taken
+  // from a std::mt19937_64 seeded with `seed` as (next() >> 11)·2⁻⁵³; three draws (x, y, z) per
+  // particle in particle order, so the result is the same with every standard library. min ≤ max
+  // (min = max on an axis gives that constant).
+  Vec3 min{}, max{};
+  std::uint64_t seed = 0;
 };
 
 struct FluidBlock {
   enum class Shape { box, sphere } shape = Shape::box;
   Aabb box{};                 // box: physical faces
-  Vec3 center{};              // sphere
+  Vec3 center{};              // sphere: lattice points with |p − center| < radius
   float radius = 0.f;         // sphere
   std::optional<VelocitySpec> velocity;  // overrides the scene's initial_velocity
   bool cut_obstacles = false;            // carve out obstacle volumes instead of reporting an overlap
@@ -53,17 +59,19 @@ struct Obstacle {
   Aabb box{};             // box: physical faces
   Vec3 center{};          // sphere: centre; cylinder: axis position (x, y), z unused
   float radius = 0.f;     // sphere, cylinder
-  float z_min = 0.f, z_max = 0.f;  // cylinder (vertical axis): physical extent
-  int wall_layers = 2;
-  int dummy_layers = 2;
+  // Cylinder (vertical axis): physical extent [z_min, z_max). Its particles are off the lattice:
+  // rings at radius − (k + ½) l0 on every lattice level inside the extent (docs/scene_format.md).
+  float z_min = 0.f, z_max = 0.f;
+  int wall_layers = 2;    // >= 1
+  int dummy_layers = 2;   // >= 0
 };
 
 struct Container {
   bool present = false;
   Aabb interior{};        // physical faces of the fluid region
-  int wall_layers = 2;
-  int dummy_layers = 2;
-  bool open_top = true;
+  int wall_layers = 2;    // >= 1
+  int dummy_layers = 2;   // >= 0
+  bool open_top = true;   // no lid: the side walls end at the interior's top face
 };
 
 // Settings of the MPS solver (DESIGN.md §3). Radii in units of l0.
@@ -115,24 +123,33 @@ struct Scene {
   SolverSettings solver;
   RunSettings run;
   OutputSettings output;
-  // Particles given directly (a reference .npz scene); used instead of the geometry when set.
+  // Particles given directly (a reference .npz scene); used instead of the geometry when set. A
+  // relative path in the file is resolved against the scene file's folder when the scene is read,
+  // so this holds a path usable from the working directory.
   std::optional<std::string> particles_file;
 };
 
-// Reads and validates a scene file. Errors name the file, the key path and the value.
+// Reads and validates a scene file. Errors (fgn::Error) name the file, the key path and the value.
 Scene load_scene(const std::string& path);
-// Parses a scene from JSON text (`origin` names it in error messages).
+// Parses and validates a scene from JSON text. `origin` names it in error messages, becomes
+// Scene::source, gives the default name (its stem) and the folder particles_file is relative to.
 Scene parse_scene(const std::string& json_text, const std::string& origin);
 
-// Builds the particles of a scene, ordered dummy, wall, fluid (see particles.hpp).
+// Builds the particles of a scene, ordered dummy, wall, fluid (see particles.hpp): the container,
+// the obstacles in order and the fluid blocks in order, each in lattice order (z, then y, then x
+// fastest), then stably sorted by kind. Throws fgn::Error, naming the key path, for fluid outside
+// the container interior, fluid overlapping an obstacle or another block, and shapes without points.
 HostParticles build_particles(const Scene& scene);
 
 // The region particles must stay in: the scene's domain, or the bounds of the boundary particles
-// (grown by 4 l0 sideways and below and by their own height above, for open-top containers).
+// grown by 4 l0 on x, y and below and by their own height (at least 4 l0) above, so that an open-top
+// splash is not removed at once; with no boundary particles, the fluid bounds grown by 10 l0.
 Aabb scene_domain(const Scene& scene, const HostParticles& particles);
 
 // Reads a reference scene (.npz with arrays pos (N,3) float32, vel (N,3) float32, ptype (N,) int64
-// with 1 fluid, 2 wall, 3 dummy), ordered dummy, wall, fluid.
+// with 1 fluid, 2 wall, 3 dummy), ordered dummy, wall, fluid. Entries may be stored or deflated;
+// C and Fortran order are read; float64 positions and other integer ptype widths are converted; vel
+// may be absent (zero). A missing, truncated or malformed file throws fgn::Error naming the file.
 HostParticles load_npz_particles(const std::string& path);
 
 }  // namespace fgn

@@ -52,3 +52,12 @@ namespace fgn::detail {
 #else
 #define FGN_CUDA_CALL(...) ::fgn::detail::no_cuda_backend()
 #endif
+
+namespace fgn::detail::cuda {
+// Events for timing stages on a stream without synchronising it.
+void* event_create();
+void event_destroy(void* e) noexcept;
+void event_record(void* e, StreamHandle s);
+// Milliseconds between two recorded events; waits for `end`.
+float event_elapsed_ms(void* start, void* end);
+}  // namespace fgn::detail::cuda

@@ -1,0 +1,37 @@
+// Helpers shared by the benchmark executables.
+#pragma once
+
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "fgn/backend.hpp"
+#include "fgn/vec3.hpp"
+
+namespace fgn::bench {
+
+// Adds the machine to the benchmark context so every report names the device and the build.
+inline void describe_machine() {
+  benchmark::AddCustomContext("fgn_cpu", device_description(Backend::cpu));
+  benchmark::AddCustomContext("fgn_gpu", cuda_device_available() ? device_description(Backend::cuda) : "none");
+#if defined(FGN_BUILD_TYPE_NAME)
+  benchmark::AddCustomContext("fgn_build_type", FGN_BUILD_TYPE_NAME);
+#endif
+}
+
+inline bool backend_usable(Backend b) { return b == Backend::cpu || cuda_device_available(); }
+
+// n ≈ side³ points on a cubic lattice of spacing l0.
+inline std::vector<Vec3> cubic_lattice(std::size_t n, float l0) {
+  const int side = static_cast<int>(std::lround(std::cbrt(static_cast<double>(n))));
+  std::vector<Vec3> p;
+  p.reserve(static_cast<std::size_t>(side) * side * side);
+  for (int k = 0; k < side; ++k)
+    for (int j = 0; j < side; ++j)
+      for (int i = 0; i < side; ++i) p.push_back({i * l0, j * l0, k * l0});
+  return p;
+}
+
+}  // namespace fgn::bench

@@ -1,0 +1,384 @@
+// The MPS step pipeline (DESIGN.md §3): one orchestrator for both backends. Every formula is an
+// operation of detail/mps_ops.hpp run by detail::parallel_for; neighbour lists come from the grid
+// search with the static boundary binned once.
+//
+// Two neighbour searches per step, both at the Laplacian radius re_lap: one at xⁿ (viscosity), one
+// at x* after advection (collision, number density, divergence, pressure equation, gradient). The
+// quantities after the collision are evaluated at x** on the x* list with the actual distances: a
+// pair can only be missed when the collision's displacement Δv·dt carries it across re_lap, where
+// the weight w(r) = re/r − 1 is continuous and vanishes.
+#include "fgn/mps.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "fgn/detail/conjugate_gradient.hpp"
+#include "fgn/detail/mps_ops.hpp"
+#include "fgn/detail/parallel.hpp"
+#include "fgn/detail/particle_ops.hpp"
+#include "fgn/detail/primitives.hpp"
+#include "fgn/neighbor_search.hpp"
+
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ViscosityOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::AdvectOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::CollisionOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyCollisionOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::DensityDivergenceOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::AssembleOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::InitialGuessOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ScatterPressureOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::PressureGradientOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyPressureOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::KeepInsideOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::ScatterKeptOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::GatherFluidOp)
+FGN_DECLARE_CUDA_MAX(fgn::detail::HealthOp)
+FGN_DECLARE_CUDA_COUNT(fgn::detail::FlagCountOp)
+
+namespace fgn {
+
+namespace {
+// Particles that left the domain are looked for every this many steps (the search clamps outliers
+// into edge cells, so a few steps outside cost nothing but time).
+constexpr std::int64_t removal_every = 10;
+// Fluid particles are reordered by cell every this many steps, so neighbour gathers stay local.
+constexpr std::int64_t reorder_every = 20;
+
+// One fluid-sized copy of the per-particle state (snapshot, reorder scratch).
+struct FluidCopy {
+  Buffer<Vec3> x, u;
+  Buffer<float> p, n;
+  Buffer<std::uint32_t> id;
+  explicit FluidCopy(MemorySpace s) : x(s), u(s), p(s), n(s), id(s) {}
+  void resize(std::size_t nf) {
+    x.resize(nf);
+    u.resize(nf);
+    p.resize(nf);
+    n.resize(nf);
+    id.resize(nf);
+  }
+};
+
+template <class T>
+void copy_range(T* dst, const T* src, std::size_t count, MemorySpace space, detail::StreamHandle stream) {
+  if (count > 0) detail::copy_bytes(dst, space, src, space, count * sizeof(T), stream);
+}
+}  // namespace
+
+std::vector<std::string> mps_stage_names() {
+  return {"neighbor_search", "viscosity", "collision", "density", "assemble", "pressure_solve", "correction",
+          "bookkeeping"};
+}
+
+struct MpsSolver::Impl {
+  Context& ctx;
+  Scene scene;
+  MpsSettings settings;
+  LatticeConstants lattice;
+  detail::mps::Coefficients c;
+  Aabb domain;
+  ParticleSet ps;
+  CellGrid boundary_grid, fluid_grid;
+  NeighborList list_n, list_star;
+  Buffer<Vec3> accel, dv;
+  Buffer<float> divergence;
+  Buffer<std::uint8_t> unknown;
+  Buffer<std::uint32_t> cols, row_len;
+  Buffer<float> vals;
+  Buffer<double> diag, rhs, solution;
+  detail::ConjugateGradient cg;
+  FluidCopy snapshot, scratch;
+  Buffer<std::uint32_t> keep, slot, map;
+  Buffer<std::uint32_t> step_info;  // [0]: largest health value (float bits), [1]: pressure unknowns
+  std::int64_t steps = 0;
+  std::size_t removed = 0;
+  MpsStepStats stats;
+  MpsObserver* observer = nullptr;
+  std::unique_ptr<StageTimer> timer;
+
+  Impl(Context& context, const Scene& s, const HostParticles& initial)
+      : ctx(context),
+        scene(s),
+        settings(s.solver.mps),
+        ps(initial, context.space()),
+        boundary_grid(context.space()),
+        fluid_grid(context.space()),
+        list_n(context.space()),
+        list_star(context.space()),
+        accel(context.space()),
+        dv(context.space()),
+        divergence(context.space()),
+        unknown(context.space()),
+        cols(context.space()),
+        row_len(context.space()),
+        vals(context.space()),
+        diag(context.space()),
+        rhs(context.space()),
+        solution(context.space()),
+        cg(context.space()),
+        snapshot(context.space()),
+        scratch(context.space()),
+        keep(context.space()),
+        slot(context.space()),
+        map(context.space()),
+        step_info(2, context.space()) {
+    const PhysicalParameters& phys = scene.physics;
+    const float l0 = phys.l0;
+    lattice = initial_lattice_constants(initial, l0);
+    const float d = 3.f;
+    c.dt = phys.dt;
+    c.rho = phys.density;
+    c.nu = phys.viscosity;
+    c.g = phys.gravity;
+    c.re_n = settings.re_number_density * l0;
+    c.re_lap = settings.re_laplacian * l0;
+    c.n0 = static_cast<float>(lattice.n0);
+    c.lap_coef = static_cast<float>(2.0 * d / (lattice.lambda * lattice.n0_lap));
+    c.grad_coef = static_cast<float>(d / lattice.n0);
+    const float cd = settings.collision_distance * l0;
+    c.col_dist2 = cd * cd;
+    c.col_factor = 0.5f * (1.f + settings.restitution);
+    c.beta = settings.surface_beta;
+    c.gamma = settings.gamma;
+    FGN_EXPECTS(settings.re_number_density <= settings.re_laplacian,
+                "solver.mps.re_number_density must not exceed solver.mps.re_laplacian");
+
+    domain = scene_domain(scene, initial);
+    const GridSpec spec = make_grid(domain.min, domain.max, c.re_lap);
+    boundary_grid.set_spec(spec);
+    fluid_grid.set_spec(spec);
+    const std::size_t nb = ps.boundary_count();
+    boundary_grid.bin_async(ctx, Span<const Vec3>(ps.position.data(), nb), 0);
+    stats.fluid = ps.fluid_count();
+    ctx.synchronize();
+  }
+
+  // n0, n0_lap, λ of the initial lattice; a scene without fluid takes them from a perfect lattice.
+  LatticeConstants initial_lattice_constants(const HostParticles& initial, float l0) const {
+    if (initial.counts().fluid > 0)
+      return compute_lattice_constants(initial, l0, settings.re_number_density, settings.re_laplacian);
+    HostParticles cube;
+    for (int k = -4; k <= 4; ++k)
+      for (int j = -4; j <= 4; ++j)
+        for (int i = -4; i <= 4; ++i)
+          cube.push_back({i * l0, j * l0, k * l0}, {}, (i == 0 && j == 0 && k == 0) ? ParticleKind::fluid
+                                                                                     : ParticleKind::wall);
+    cube.sort_by_kind();
+    return compute_lattice_constants(cube, l0, settings.re_number_density, settings.re_laplacian);
+  }
+
+  std::uint32_t nd() const { return static_cast<std::uint32_t>(ps.dummy_count()); }
+  std::uint32_t nb() const { return static_cast<std::uint32_t>(ps.boundary_count()); }
+  std::uint32_t nf() const { return static_cast<std::uint32_t>(ps.fluid_count()); }
+  std::uint32_t nsolve() const { return static_cast<std::uint32_t>(ps.size() - ps.dummy_count()); }
+
+  Span<const Vec3> fluid_positions() const { return {ps.position.data() + nb(), nf()}; }
+  Span<const Vec3> solver_positions() const { return {ps.position.data() + nd(), nsolve()}; }
+
+  void mark(int stage) {
+    if (timer) timer->mark(stage);
+  }
+
+  // Applies a map (new fluid row k ← old fluid row map[k], count entries) to the fluid state.
+  void gather_fluid(const std::uint32_t* map_data, std::size_t count) {
+    scratch.resize(count);
+    const std::uint32_t first = nb();
+    detail::parallel_for(ctx, count,
+                         detail::GatherFluidOp{map_data, first, ps.position.data(), ps.velocity.data(),
+                                               ps.pressure.data(), ps.number_density.data(), ps.id.data(),
+                                               scratch.x.data(), scratch.u.data(), scratch.p.data(),
+                                               scratch.n.data(), scratch.id.data()});
+    const MemorySpace sp = ctx.space();
+    copy_range(ps.position.data() + first, scratch.x.data(), count, sp, ctx.stream());
+    copy_range(ps.velocity.data() + first, scratch.u.data(), count, sp, ctx.stream());
+    copy_range(ps.pressure.data() + first, scratch.p.data(), count, sp, ctx.stream());
+    copy_range(ps.number_density.data() + first, scratch.n.data(), count, sp, ctx.stream());
+    copy_range(ps.id.data() + first, scratch.id.data(), count, sp, ctx.stream());
+  }
+
+  void remove_outside_domain() {
+    const std::uint32_t n = nf();
+    if (n == 0) return;
+    keep.resize(n);
+    slot.resize(n);
+    map.resize(n);
+    detail::parallel_for(ctx, n, detail::KeepInsideOp{ps.position.data(), nb(), domain.min, domain.max, keep.data()});
+    const std::uint32_t kept = detail::exclusive_scan(ctx, keep.data(), slot.data(), n);
+    if (kept == n) return;
+    detail::parallel_for(ctx, n, detail::ScatterKeptOp{keep.data(), slot.data(), map.data()});
+    gather_fluid(map.data(), kept);
+    ps.truncate_fluid(kept);
+    removed += n - kept;
+  }
+
+  void reorder_fluid() {
+    const std::uint32_t n = nf();
+    if (n < 2) return;
+    fluid_grid.bin_async(ctx, fluid_positions(), nb());
+    gather_fluid(fluid_grid.sorted_order().data(), n);
+  }
+
+  void take_snapshot() {
+    const std::uint32_t n = nf(), first = nb();
+    snapshot.resize(n);
+    const MemorySpace sp = ctx.space();
+    copy_range(snapshot.x.data(), ps.position.data() + first, n, sp, ctx.stream());
+    copy_range(snapshot.u.data(), ps.velocity.data() + first, n, sp, ctx.stream());
+    copy_range(snapshot.p.data(), ps.pressure.data() + first, n, sp, ctx.stream());
+    copy_range(snapshot.n.data(), ps.number_density.data() + first, n, sp, ctx.stream());
+    copy_range(snapshot.id.data(), ps.id.data() + first, n, sp, ctx.stream());
+  }
+
+  void restore_snapshot() {
+    const std::uint32_t n = nf(), first = nb();
+    const MemorySpace sp = ctx.space();
+    copy_range(ps.position.data() + first, snapshot.x.data(), n, sp, ctx.stream());
+    copy_range(ps.velocity.data() + first, snapshot.u.data(), n, sp, ctx.stream());
+    copy_range(ps.pressure.data() + first, snapshot.p.data(), n, sp, ctx.stream());
+    copy_range(ps.number_density.data() + first, snapshot.n.data(), n, sp, ctx.stream());
+    copy_range(ps.id.data() + first, snapshot.id.data(), n, sp, ctx.stream());
+    ctx.synchronize();
+  }
+
+  detail::mps::NeighborRows rows_of(const NeighborList& l) const {
+    return {l.offsets().data(), l.indices().data()};
+  }
+
+  void step() {
+    if (timer) timer->begin_step();
+    if (steps > 0 && steps % removal_every == 0) remove_outside_domain();
+    if (steps % reorder_every == 0) reorder_fluid();
+    take_snapshot();
+    mark(mps_bookkeeping);
+
+    const std::uint32_t n_fluid = nf(), n_solve = nsolve(), first_fluid = nb(), first_solve = nd();
+    Vec3* x = ps.position.data();
+    Vec3* u = ps.velocity.data();
+    accel.resize(n_fluid);
+    dv.resize(n_fluid);
+
+    // Step 1: viscosity and gravity at xⁿ, then advection.
+    fluid_grid.bin_async(ctx, fluid_positions(), first_fluid);
+    find_neighbors(ctx, {fluid_positions(), first_fluid}, c.re_lap, {&boundary_grid, &fluid_grid}, list_n);
+    mark(mps_neighbor_search);
+    detail::parallel_for(ctx, n_fluid, detail::mps::ViscosityOp{c, x, u, rows_of(list_n), first_fluid, accel.data()});
+    if (observer) observer->on_advection(steps, ps, Span<const Vec3>(accel.data(), n_fluid));
+    detail::parallel_for(ctx, n_fluid, detail::mps::AdvectOp{c.dt, x, u, accel.data(), first_fluid});
+    mark(mps_viscosity);
+
+    // Step 2: neighbours at x*; collision (Jacobi).
+    fluid_grid.bin_async(ctx, fluid_positions(), first_fluid);
+    find_neighbors(ctx, {solver_positions(), first_solve}, c.re_lap, {&boundary_grid, &fluid_grid}, list_star);
+    mark(mps_neighbor_search);
+    const detail::mps::NeighborRows star = rows_of(list_star);
+    const std::uint32_t fluid_row0 = first_fluid - first_solve;
+    detail::parallel_for(ctx, n_fluid,
+                         detail::mps::CollisionOp{c, x, u, ps.kind.data(), star, first_fluid, fluid_row0, dv.data()});
+    if (observer) observer->on_collision(steps, ps, Span<const Vec3>(dv.data(), n_fluid));
+    detail::parallel_for(ctx, n_fluid, detail::mps::ApplyCollisionOp{c.dt, x, u, dv.data(), first_fluid});
+    mark(mps_collision);
+
+    // Step 3: number density, free surface, divergence at x**.
+    divergence.resize(n_solve);
+    unknown.resize(n_solve);
+    detail::parallel_for(ctx, n_solve,
+                         detail::mps::DensityDivergenceOp{c, x, u, star, first_solve, ps.number_density.data(),
+                                                          divergence.data(), unknown.data()});
+    mark(mps_density);
+
+    // Step 4: the pressure Poisson equation.
+    const std::size_t entries = list_star.num_entries();
+    cols.resize(std::max<std::size_t>(entries, 1));
+    vals.resize(std::max<std::size_t>(entries, 1));
+    row_len.resize(n_solve);
+    diag.resize(n_solve);
+    rhs.resize(n_solve);
+    solution.resize(n_solve);
+    detail::parallel_for(ctx, n_solve,
+                         detail::mps::AssembleOp{c, x, ps.kind.data(), ps.number_density.data(), divergence.data(),
+                                                 unknown.data(), star, first_solve, cols.data(), vals.data(),
+                                                 row_len.data(), diag.data(), rhs.data()});
+    detail::parallel_for(ctx, n_solve,
+                         detail::mps::InitialGuessOp{ps.pressure.data(), unknown.data(), first_solve,
+                                                     settings.cg_warm_start, solution.data()});
+    mark(mps_assemble);
+    detail::SparseRowsView a{n_solve, star.offsets, row_len.data(), cols.data(), vals.data(), diag.data()};
+    detail::CgSettings cgs;
+    cgs.tolerance = settings.cg_tolerance;
+    cgs.relative = settings.cg_relative;
+    cgs.max_iterations = settings.cg_max_iterations;
+    cgs.jacobi = settings.cg_jacobi;
+    const detail::CgResult cgr = cg.solve(ctx, a, rhs.data(), solution.data(), cgs);
+    mark(mps_pressure_solve);
+
+    // Step 5: clamp, minimum-shifted gradient, correction.
+    detail::parallel_for(ctx, n_solve,
+                         detail::mps::ScatterPressureOp{solution.data(), unknown.data(), first_solve,
+                                                        ps.pressure.data()});
+    if (observer) observer->on_pressure(steps, ps);
+    detail::parallel_for(ctx, n_fluid,
+                         detail::mps::PressureGradientOp{c, x, ps.pressure.data(), star, first_fluid, fluid_row0,
+                                                         accel.data()});
+    detail::parallel_for(ctx, n_fluid, detail::mps::ApplyPressureOp{c.dt, x, u, accel.data(), first_fluid});
+    mark(mps_correction);
+
+    // Health: NaN or a runaway particle stops the run with the state of before this step.
+    detail::parallel_max(ctx, n_fluid, detail::HealthOp{x, u, first_fluid}, reinterpret_cast<float*>(step_info.data()));
+    detail::parallel_count(ctx, n_solve, detail::FlagCountOp{unknown.data()}, step_info.data() + 1);
+    auto* info = static_cast<std::uint32_t*>(ctx.host_staging(2 * sizeof(std::uint32_t)));
+    detail::copy_bytes(info, MemorySpace::host, step_info.data(), ctx.space(), 2 * sizeof(std::uint32_t), ctx.stream());
+    ctx.synchronize();
+    const float max_speed = float_from_bits(info[0]);
+    const std::uint32_t unknowns = info[1];
+    mark(mps_bookkeeping);
+    if (timer) timer->end_step();
+
+    const std::int64_t this_step = steps + 1;
+    const float limit = scene.solver.max_speed;
+    if (!std::isfinite(max_speed) || max_speed > limit) {
+      restore_snapshot();
+      if (!std::isfinite(max_speed))
+        throw SimulationError(detail::concat("MPS step ", this_step, " (t = ", this_step * c.dt,
+                                             " s) produced a non-finite position or velocity; the state of step ",
+                                             steps, " is kept"),
+                              this_step);
+      throw SimulationError(detail::concat("MPS step ", this_step, " (t = ", this_step * c.dt,
+                                           " s): a particle reached ", max_speed,
+                                           " m/s, above solver.max_speed = ", limit,
+                                           " m/s (the run is unstable); the state of step ", steps, " is kept"),
+                            this_step);
+    }
+    steps = this_step;
+    stats.step = steps;
+    stats.cg_iterations = cgr.iterations;
+    stats.cg_converged = cgr.converged;
+    stats.cg_residual = cgr.residual_norm;
+    stats.cg_relative_residual = cgr.relative_residual;
+    stats.max_speed = max_speed;
+    stats.unknowns = unknowns;
+    stats.fluid = n_fluid;
+    stats.removed = removed;
+  }
+};
+
+MpsSolver::MpsSolver(Context& ctx, const Scene& scene, const HostParticles& initial)
+    : impl_(std::make_unique<Impl>(ctx, scene, initial)) {}
+MpsSolver::~MpsSolver() = default;
+
+void MpsSolver::step() { impl_->step(); }
+const ParticleSet& MpsSolver::particles() const { return impl_->ps; }
+std::int64_t MpsSolver::steps_taken() const { return impl_->steps; }
+double MpsSolver::time() const { return static_cast<double>(impl_->steps) * impl_->scene.physics.dt; }
+const MpsStepStats& MpsSolver::last_stats() const { return impl_->stats; }
+const LatticeConstants& MpsSolver::lattice() const { return impl_->lattice; }
+const Aabb& MpsSolver::domain() const { return impl_->domain; }
+Context& MpsSolver::context() const { return impl_->ctx; }
+void MpsSolver::set_observer(MpsObserver* observer) { impl_->observer = observer; }
+void MpsSolver::enable_timing(bool on) {
+  if (on && !impl_->timer) impl_->timer = std::make_unique<StageTimer>(impl_->ctx, mps_stage_names());
+  if (!on) impl_->timer.reset();
+}
+const StageTimer* MpsSolver::timer() const { return impl_->timer.get(); }
+
+}  // namespace fgn

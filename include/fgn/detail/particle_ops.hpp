@@ -1,0 +1,81 @@
+// Operations on the fluid part of a particle set shared by the solvers: health check, removal of
+// particles that left the domain, reordering by cell. Fluid row r ↔ particle first + r.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+#include "fgn/config.hpp"
+#include "fgn/vec3.hpp"
+
+namespace fgn::detail {
+
+// Speed (m/s), or +inf when position or velocity is not finite: the maximum over particles flags NaN
+// and runaways at once. A finite velocity whose square overflows reports the largest float.
+struct HealthOp {
+  const Vec3* x;
+  const Vec3* u;
+  std::uint32_t first;
+  FGN_HD float operator()(std::uint32_t r) const {
+    const Vec3 p = x[first + r], v = u[first + r];
+    const bool finite = std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z) && std::isfinite(v.x) &&
+                        std::isfinite(v.y) && std::isfinite(v.z);
+    if (!finite) return INFINITY;
+    const float s2 = norm2(v);
+    return std::isfinite(s2) ? std::sqrt(s2) : 3.402823466e38f;
+  }
+};
+
+// keep[r] = 1 when fluid particle r is inside the closed box [lo, hi] (NaN positions are outside).
+struct KeepInsideOp {
+  const Vec3* x;
+  std::uint32_t first;
+  Vec3 lo, hi;
+  std::uint32_t* keep;
+  FGN_HD void operator()(std::uint32_t r) const {
+    const Vec3 p = x[first + r];
+    keep[r] = (p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y && p.z >= lo.z && p.z <= hi.z) ? 1u : 0u;
+  }
+};
+
+// map[slot[r]] = r for kept rows (slot = exclusive scan of keep): the stable compaction map.
+struct ScatterKeptOp {
+  const std::uint32_t* keep;
+  const std::uint32_t* slot;
+  std::uint32_t* map;
+  FGN_HD void operator()(std::uint32_t r) const {
+    if (keep[r]) map[slot[r]] = r;
+  }
+};
+
+// New fluid row k takes old fluid row map[k] (compaction or reordering); writes to separate buffers.
+struct GatherFluidOp {
+  const std::uint32_t* map;
+  std::uint32_t first;
+  const Vec3* x_in;
+  const Vec3* u_in;
+  const float* p_in;
+  const float* n_in;
+  const std::uint32_t* id_in;
+  Vec3* x_out;
+  Vec3* u_out;
+  float* p_out;
+  float* n_out;
+  std::uint32_t* id_out;
+  FGN_HD void operator()(std::uint32_t k) const {
+    const std::uint32_t i = first + map[k];
+    x_out[k] = x_in[i];
+    u_out[k] = u_in[i];
+    p_out[k] = p_in[i];
+    n_out[k] = n_in[i];
+    id_out[k] = id_in[i];
+  }
+};
+
+// 1 for each set flag (counts pressure unknowns and the like).
+struct FlagCountOp {
+  const std::uint8_t* flags;
+  FGN_HD std::uint32_t operator()(std::uint32_t r) const { return flags[r] ? 1u : 0u; }
+};
+
+}  // namespace fgn::detail

@@ -1,0 +1,103 @@
+// The MPS solver (Moving Particle Semi-implicit, Koshizuka & Oka 1996, with the mixed divergence /
+// density source of Lee et al. 2011): the ground truth that produces training labels and the classical
+// baseline. DESIGN.md §3 gives the step; include/fgn/detail/mps_ops.hpp holds its formulas.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "fgn/context.hpp"
+#include "fgn/error.hpp"
+#include "fgn/mps_constants.hpp"
+#include "fgn/particles.hpp"
+#include "fgn/scene.hpp"
+#include "fgn/span.hpp"
+#include "fgn/timer.hpp"
+
+namespace fgn {
+
+// A run that went bad (NaN, a runaway particle). The solver's state has been put back to the last
+// good state (before the failing step) when this is thrown.
+class SimulationError : public Error {
+ public:
+  SimulationError(const std::string& what, std::int64_t step) : Error(what), step_(step) {}
+  std::int64_t step() const { return step_; }
+
+ private:
+  std::int64_t step_;
+};
+
+struct MpsStepStats {
+  std::int64_t step = 0;           // number of the step just taken (the state is at time step · dt)
+  int cg_iterations = 0;
+  bool cg_converged = false;
+  double cg_residual = 0.0;        // ‖b − A p‖ of the solution (true residual, recomputed)
+  double cg_relative_residual = 0.0;
+  std::uint32_t unknowns = 0;      // pressure unknowns (fluid and wall particles below the free surface)
+  float max_speed = 0.f;           // m/s, over fluid particles
+  std::size_t fluid = 0;           // fluid particles in the simulation
+  std::size_t removed = 0;         // fluid particles removed (left the domain) since the start
+};
+
+// Stages of a step, for timing (the paper's Table 5 breakdown).
+enum MpsStage : int {
+  mps_neighbor_search = 0,
+  mps_viscosity,
+  mps_collision,
+  mps_density,
+  mps_assemble,
+  mps_pressure_solve,
+  mps_correction,
+  mps_bookkeeping,
+  mps_stage_count
+};
+std::vector<std::string> mps_stage_names();
+
+// Receives the intermediate states of each step (the training labels of DESIGN.md §3). The
+// ParticleSet and spans live in the solver's memory space and are valid during the call only.
+class MpsObserver {
+ public:
+  virtual ~MpsObserver() = default;
+  // State xⁿ, vⁿ; a_adv = ν⟨∇²u⟩ + g per fluid particle (label of the advection net).
+  virtual void on_advection(std::int64_t step, const ParticleSet& state, Span<const Vec3> a_adv) = 0;
+  // State x*, v* (after advection); Δv per fluid particle (label of the collision net).
+  virtual void on_collision(std::int64_t step, const ParticleSet& state, Span<const Vec3> dv) = 0;
+  // State x**, v** (after collision), number density n* and pressure p of every particle (label of
+  // the pressure net).
+  virtual void on_pressure(std::int64_t step, const ParticleSet& state) = 0;
+};
+
+class MpsSolver {
+ public:
+  // `initial` must be ordered dummy, wall, fluid (build_particles does that). n0, n0_lap and λ are
+  // taken from it.
+  MpsSolver(Context& ctx, const Scene& scene, const HostParticles& initial);
+  ~MpsSolver();
+  MpsSolver(const MpsSolver&) = delete;
+  MpsSolver& operator=(const MpsSolver&) = delete;
+
+  // One time step. Throws SimulationError (with the state put back to before the step) when the step
+  // produced a non-finite value or a particle faster than the scene's solver.max_speed.
+  void step();
+
+  const ParticleSet& particles() const;
+  std::int64_t steps_taken() const;
+  double time() const;
+  const MpsStepStats& last_stats() const;
+  const LatticeConstants& lattice() const;
+  const Aabb& domain() const;
+  Context& context() const;
+
+  void set_observer(MpsObserver* observer);
+  // Per-stage timing (events on the GPU); off by default.
+  void enable_timing(bool on);
+  const StageTimer* timer() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fgn
