@@ -380,5 +380,8 @@ void MpsSolver::enable_timing(bool on) {
   if (!on) impl_->timer.reset();
 }
 const StageTimer* MpsSolver::timer() const { return impl_->timer.get(); }
+void MpsSolver::reset_timing() {
+  if (impl_->timer) impl_->timer->reset();
+}
 
 }  // namespace fgn

@@ -9,3 +9,14 @@ target_compile_definitions(fgn_tests PRIVATE FGN_SOURCE_DIR="${CMAKE_SOURCE_DIR}
                                              FGN_BINARY_DIR="${CMAKE_BINARY_DIR}")
 # CUDA cases are named *Cuda* and skip with a reason on machines without a GPU.
 gtest_discover_tests(fgn_tests DISCOVERY_TIMEOUT 120 WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+
+# Helper process of the trajectory tests: writes frames until it is killed, and edits trajectory
+# files into the malformed shapes the reader must reject (fgn_tests itself is built without HDF5).
+add_executable(fgn_test_trajectory_writer ${CMAKE_CURRENT_SOURCE_DIR}/tools/trajectory_writer.cpp)
+target_link_libraries(fgn_test_trajectory_writer PRIVATE fgn_core ${HDF5_C_LIBRARIES})
+target_include_directories(fgn_test_trajectory_writer PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/host)
+target_include_directories(fgn_test_trajectory_writer SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
+target_compile_definitions(fgn_test_trajectory_writer PRIVATE ${HDF5_DEFINITIONS})
+add_dependencies(fgn_tests fgn_test_trajectory_writer)
+target_compile_definitions(fgn_tests PRIVATE
+  FGN_TEST_TRAJECTORY_WRITER="$<TARGET_FILE:fgn_test_trajectory_writer>")

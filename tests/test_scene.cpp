@@ -74,6 +74,7 @@ const std::map<std::string, Counts>& expected_counts() {
     t["reference_dam_col_4k.json"] = {4000, 12740, 15796};
     t["reference_water_box.json"] = {9000, 23560, 28296};
     t["validation/dam_break_2d.json"] = fluid(25 * 4 * 50) + open_tank(125, 4, 100);
+    t["validation/dam_break_2d_coarse.json"] = fluid(10 * 4 * 20) + open_tank(50, 4, 25);
 
     // Training and test scenes (reference §8): 3 × 2 m tanks are 60 × 40 cells, 2 × 2 m tanks 40 × 40,
     // walls to z = 2.05 m (41 levels). The tank counts equal the reference's (22688 wall / 25792 dummy

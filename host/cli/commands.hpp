@@ -7,5 +7,8 @@ namespace fgn::cli {
 
 void add_devices_command(CLI::App& app);
 void add_scene_command(CLI::App& app);
+void add_simulate_command(CLI::App& app);
+void add_generate_command(CLI::App& app);
+void add_validate_command(CLI::App& app);
 
 }  // namespace fgn::cli

@@ -14,6 +14,9 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   fgn::cli::add_devices_command(app);
   fgn::cli::add_scene_command(app);
+  fgn::cli::add_simulate_command(app);
+  fgn::cli::add_generate_command(app);
+  fgn::cli::add_validate_command(app);
 
   try {
     app.parse(argc, argv);

@@ -94,6 +94,7 @@ class MpsSolver {
   // Per-stage timing (events on the GPU); off by default.
   void enable_timing(bool on);
   const StageTimer* timer() const;
+  void reset_timing();
 
  private:
   struct Impl;

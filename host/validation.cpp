@@ -1,0 +1,166 @@
+#include "fgn/validation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include "fgn/context.hpp"
+#include "fgn/error.hpp"
+#include "fgn/neighbor_search.hpp"
+
+namespace fgn {
+
+namespace {
+
+constexpr double nan = std::numeric_limits<double>::quiet_NaN();
+
+// Number of fluid neighbours within `radius` of each particle.
+std::vector<std::uint32_t> neighbour_counts(const std::vector<Vec3>& x, float radius) {
+  if (x.empty()) return {};
+  Vec3 lo = x[0], hi = x[0];
+  for (const Vec3& p : x) {
+    lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)};
+    hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
+  }
+  Context ctx(Backend::cpu);
+  CellGrid grid(MemorySpace::host, make_grid(lo, hi, radius, 4 * x.size() + 1024));
+  const Span<const Vec3> pts(x.data(), x.size());
+  grid.bin_async(ctx, pts, 0);
+  NeighborList list(MemorySpace::host);
+  find_neighbors(ctx, {pts, 0}, radius, {&grid}, list);
+  std::vector<std::uint32_t> counts(x.size());
+  for (std::size_t i = 0; i < x.size(); ++i) counts[i] = list.offsets()[i + 1] - list.offsets()[i];
+  return counts;
+}
+
+// Linear interpolation of y(t) at t; NaN outside the sampled range.
+double interpolate(const std::vector<double>& t, const std::vector<double>& y, double at) {
+  if (t.empty() || at < t.front() || at > t.back()) return nan;
+  const auto it = std::lower_bound(t.begin(), t.end(), at);
+  const std::size_t k = static_cast<std::size_t>(it - t.begin());
+  if (k == 0) return y[0];
+  const double w = (at - t[k - 1]) / (t[k] - t[k - 1]);
+  return y[k - 1] + w * (y[k] - y[k - 1]);
+}
+
+bool file_exists(const std::string& path) { return std::ifstream(path).good(); }
+
+}  // namespace
+
+DamBreakSeries dam_break_series(const TrajectoryReader& run, const DamBreakGeometry& geo) {
+  FGN_EXPECTS(geo.l0 > 0, "dam break analysis: l0 must be positive");
+  DamBreakSeries s;
+  const double l0 = geo.l0;
+  for (std::size_t k = 0; k < run.num_frames(); ++k) {
+    const TrajectoryFrame f = run.read_frame(k);
+    const auto counts = neighbour_counts(f.position, static_cast<float>(2.1 * l0));
+    double front = -std::numeric_limits<double>::infinity(), top = -std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < f.size(); ++i) {
+      if (counts[i] < 2) continue;
+      const Vec3 p = f.position[i];
+      if (p.z < geo.floor_z + 3.0 * l0) front = std::max(front, static_cast<double>(p.x));
+      if (p.x < geo.back_wall_x + 2.0 * l0) top = std::max(top, static_cast<double>(p.z));
+    }
+    s.t.push_back(f.time);
+    s.front.push_back(std::isfinite(front) ? front + 0.5 * l0 : nan);
+    s.height.push_back(std::isfinite(top) ? top + 0.5 * l0 : 0.0);
+  }
+  return s;
+}
+
+CsvTable read_csv_table(const std::string& path) {
+  std::ifstream in(path);
+  FGN_EXPECTS(in.good(), "cannot open data file ", path);
+  CsvTable t;
+  std::string line;
+  std::size_t line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (line.empty() || line[0] == '#') continue;
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) cells.push_back(cell);
+    if (t.header.empty()) {
+      t.header = cells;
+      continue;
+    }
+    FGN_EXPECTS(cells.size() == t.header.size(), path, ":", line_no, ": ", cells.size(), " columns, the header has ",
+                t.header.size());
+    std::vector<double> row;
+    for (const std::string& c : cells) {
+      try {
+        std::size_t used = 0;
+        row.push_back(std::stod(c, &used));
+      } catch (const std::exception&) {
+        throw Error(detail::concat(path, ":", line_no, ": '", c, "' is not a number"));
+      }
+    }
+    t.rows.push_back(std::move(row));
+  }
+  FGN_EXPECTS(!t.header.empty(), path, ": no header line");
+  return t;
+}
+
+std::vector<ValidationCurve> compare_dam_break(const DamBreakSeries& s, const DamBreakGeometry& geo,
+                                               const std::string& data_dir, double front_T_limit) {
+  const double a = geo.a;
+  // Simulated curves in the experiments' variables.
+  std::vector<double> Z, H;
+  for (std::size_t k = 0; k < s.t.size(); ++k) {
+    Z.push_back((s.front[k] - geo.back_wall_x) / a);
+    H.push_back((s.height[k] - geo.floor_z) / (geo.height_ratio * a));
+  }
+  std::vector<ValidationCurve> curves;
+  // x_to_dimless turns the file's abscissa into T (front) or τ (column); t_per_dimless turns that into
+  // seconds of this run.
+  auto add = [&](const std::string& file, const std::string& name, int xcol, int ycol, double x_to_dimless,
+                 double t_per_dimless, bool front, double limit, int select_col = -1, double select = 0) {
+    const std::string path = data_dir + "/" + file;
+    if (!file_exists(path)) return;
+    const CsvTable tab = read_csv_table(path);
+    ValidationCurve c;
+    c.name = name;
+    c.x_label = front ? "T = t sqrt(2g/a)" : "tau = t sqrt(g/a)";
+    c.y_label = front ? "Z = x/a" : "H = eta/(n^2 a)";
+    c.x_limit = limit;
+    double sum2 = 0;
+    for (const auto& row : tab.rows) {
+      if (select_col >= 0 && std::abs(row[static_cast<std::size_t>(select_col)] - select) > 1e-9) continue;
+      const double xv = row[static_cast<std::size_t>(xcol)] * x_to_dimless;
+      const double yv = row[static_cast<std::size_t>(ycol)];
+      const double t = xv * t_per_dimless;
+      const double sim = interpolate(s.t, front ? Z : H, t);
+      c.x.push_back(xv);
+      c.y_data.push_back(yv);
+      c.y_sim.push_back(sim);
+      if (xv <= limit && std::isfinite(sim)) {
+        sum2 += (sim - yv) * (sim - yv);
+        ++c.points_used;
+      }
+    }
+    c.rms = c.points_used ? std::sqrt(sum2 / static_cast<double>(c.points_used)) : nan;
+    curves.push_back(std::move(c));
+  };
+  const double t_per_T = 1.0 / std::sqrt(2.0 * geo.g / a);   // T = t sqrt(2g/a)
+  const double t_per_tau = 1.0 / std::sqrt(geo.g / a);       // tau = t sqrt(g/a)
+  const double inf = std::numeric_limits<double>::infinity();
+  add("martin_moyce_1952_table2_surge_front.csv", "Martin & Moyce 1952, Table 2 (surge front)", 0, 1, 1.0, t_per_T,
+      true, front_T_limit);
+  add("martin_moyce_1952_fig3_digitized_pysph.csv", "Martin & Moyce 1952, Fig. 3, a = 2.25 in", 1, 2, 1.0, t_per_T,
+      true, front_T_limit, 0, 2.25);
+  add("martin_moyce_1952_fig3_digitized_pysph.csv", "Martin & Moyce 1952, Fig. 3, a = 1.125 in", 1, 2, 1.0, t_per_T,
+      true, front_T_limit, 0, 1.125);
+  add("koshizuka_oka_1996_surge_front_pysph.csv", "Koshizuka & Oka 1996 (surge front)", 0, 1, 1.0, t_per_T, true,
+      front_T_limit);
+  // DualSPHysics' replot of the same curve in seconds and metres for a = 1 m: T = t sqrt(2g), Z = x.
+  add("dualsphysics_dambreakval2d_tip_position.csv", "DualSPHysics replot (a = 1 m)", 0, 1, std::sqrt(2.0 * geo.g),
+      t_per_T, true, front_T_limit);
+  add("martin_moyce_1952_table6_column_height.csv", "Martin & Moyce 1952, Table 6 (column height)", 0, 1, 1.0,
+      t_per_tau, false, inf);
+  return curves;
+}
+
+}  // namespace fgn

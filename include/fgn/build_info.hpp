@@ -1,0 +1,12 @@
+// What build this is: recorded in output files and benchmark reports.
+#pragma once
+
+namespace fgn {
+
+const char* git_commit();  // short commit hash of the source, or "unknown"
+const char* build_type();  // CMake build type (Release, Debug, ...)
+// The source tree this binary was built from: where the shipped scenes, models and validation data
+// are looked up when a path is not given.
+const char* source_dir();
+
+}  // namespace fgn

@@ -1,0 +1,87 @@
+// Validation against experiment: the coarse quasi-2D dam break (scenes/validation/dam_break_2d_coarse)
+// must follow Martin & Moyce's surge front within RMS ΔZ ≤ 0.15 for T ≤ 3.3, the bar of DESIGN.md.
+// The full-resolution comparison (validation/README.md) runs the same code on dam_break_2d.json.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "fgn/mps.hpp"
+#include "fgn/scene.hpp"
+#include "fgn/trajectory.hpp"
+#include "fgn/validation.hpp"
+#include "test_util.hpp"
+
+namespace fgn {
+namespace {
+
+TEST(Validation, CsvTablesAreReadAndCheck) {
+  const CsvTable t = read_csv_table(test::source_path("validation/data/martin_moyce_1952_table2_surge_front.csv"));
+  ASSERT_EQ(t.header.size(), 2u);
+  EXPECT_EQ(t.header[0], "T");
+  EXPECT_EQ(t.rows.size(), 15u);
+  EXPECT_DOUBLE_EQ(t.rows[0][0], 0.41);
+  EXPECT_THROW(read_csv_table(test::source_path("validation/data/missing.csv")), Error);
+}
+
+TEST(Validation, CoarseDamBreakFollowsMartinMoyce) {
+  const Scene scene = load_scene(test::source_path("scenes/validation/dam_break_2d_coarse.json"));
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cpu);
+  MpsSolver solver(ctx, scene, initial);
+  const std::string path = std::string(FGN_BINARY_DIR) + "/validation_dam_break_coarse.h5";
+  {
+    TrajectoryMetadata meta;
+    meta.scene = scene.name;
+    meta.solver = "mps";
+    meta.l0 = scene.physics.l0;
+    meta.dt = scene.physics.dt;
+    TrajectoryWriterOptions opt;
+    opt.overwrite = true;
+    opt.xdmf = false;
+    TrajectoryWriter writer(path, meta, initial, opt);
+    auto write = [&] {
+      const ParticleSet& ps = solver.particles();
+      const std::size_t b = ps.fluid_begin(), n = ps.fluid_count();
+      const auto x = ps.position.to_host(), u = ps.velocity.to_host();
+      const auto p = ps.pressure.to_host(), nd = ps.number_density.to_host();
+      const auto id = ps.id.to_host();
+      writer.write_frame(solver.steps_taken(), solver.time(), {x.data() + b, n}, {u.data() + b, n}, {p.data() + b, n},
+                         {nd.data() + b, n}, {id.data() + b, n});
+    };
+    write();
+    const double a = 0.2, T_end = 3.4;
+    const auto steps = static_cast<int>(std::ceil(T_end / std::sqrt(2 * 9.8065 / a) / scene.physics.dt));
+    for (int s = 1; s <= steps; ++s) {
+      solver.step();
+      if (s % 10 == 0) write();
+    }
+  }
+  const TrajectoryReader run(path);
+  DamBreakGeometry geo;
+  geo.a = 0.2;
+  geo.height_ratio = 2.0;
+  geo.back_wall_x = scene.container.interior.min.x;
+  geo.floor_z = scene.container.interior.min.z;
+  geo.l0 = scene.physics.l0;
+  const DamBreakSeries s = dam_break_series(run, geo);
+  ASSERT_GT(s.t.size(), 30u);
+  EXPECT_NEAR(s.front[0], geo.back_wall_x + geo.a, 1e-6);  // Z = 1 at t = 0
+  const auto curves = compare_dam_break(s, geo, test::source_path("validation/data"));
+  bool found = false;
+  for (const auto& c : curves) {
+    std::printf("%-50s points %2zu  RMS %.3f\n", c.name.c_str(), c.points_used, c.rms);
+    if (c.name.find("Table 2") != std::string::npos) {
+      found = true;
+      EXPECT_GE(c.points_used, 14u);
+      EXPECT_LE(c.rms, 0.15) << "surge front RMS error in Z over T <= 3.3";
+    }
+    if (c.name.find("Table 6") != std::string::npos) {
+      EXPECT_LE(c.rms, 0.1) << "column height RMS error in H";
+    }
+  }
+  EXPECT_TRUE(found);
+}
+
+}  // namespace
+}  // namespace fgn
