@@ -10,5 +10,6 @@ void add_scene_command(CLI::App& app);
 void add_simulate_command(CLI::App& app);
 void add_generate_command(CLI::App& app);
 void add_validate_command(CLI::App& app);
+void add_render_command(CLI::App& app);
 
 }  // namespace fgn::cli
