@@ -73,6 +73,27 @@ void run(benchmark::State& state, Backend backend, int what) {
       static_cast<double>(s.grid.memory_bytes() + s.list.memory_bytes() + s.points.bytes()) / (1024.0 * 1024.0);
 }
 
+// The rebuild captured once as a CUDA graph and replayed each step (positions change, sizes do not).
+void BM_RebuildCudaGraph(benchmark::State& state) {
+  if (!backend_usable(Backend::cuda)) {
+    state.SkipWithError("no usable CUDA GPU");
+    return;
+  }
+  Setup s(Backend::cuda, static_cast<std::size_t>(state.range(0)));
+  auto enqueue = [&] {
+    s.grid.bin_async(s.ctx, s.points.view(), 0);
+    find_neighbors_async(s.ctx, {s.points.view(), 0}, radius, {&s.grid}, s.list);
+  };
+  timed_loop(state, s.ctx, [&] {
+    s.ctx.run_graph(1, enqueue);
+    resolve(s.ctx, s.list);
+  });
+  state.counters["particles"] = static_cast<double>(s.n);
+  state.counters["neighbours_per_particle"] = static_cast<double>(s.list.num_entries()) / static_cast<double>(s.n);
+  state.counters["particles_per_s"] =
+      benchmark::Counter(static_cast<double>(s.n), benchmark::Counter::kIsIterationInvariantRate);
+}
+
 void BM_RebuildCpu(benchmark::State& s) { run(s, Backend::cpu, 0); }
 void BM_RebuildCuda(benchmark::State& s) { run(s, Backend::cuda, 0); }
 void BM_BinCpu(benchmark::State& s) { run(s, Backend::cpu, 1); }
@@ -84,6 +105,7 @@ void BM_ListCuda(benchmark::State& s) { run(s, Backend::cuda, 2); }
 #define FGN_SIZES_GPU ->Arg(30000)->Arg(1000000)->Arg(10000000)
 #define FGN_SIZES_CPU ->Arg(30000)->Arg(1000000)
 BENCHMARK(BM_RebuildCuda) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RebuildCudaGraph) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_BinCuda) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ListCuda) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RebuildCpu) FGN_SIZES_CPU->UseManualTime()->Unit(benchmark::kMillisecond);

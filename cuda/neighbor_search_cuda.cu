@@ -3,6 +3,8 @@
 // the CPU twin (host/neighbor_search_cpu.cpp) runs.
 #include <cub/block/block_reduce.cuh>
 
+#include <algorithm>
+
 #include "cuda_check.cuh"
 #include "device_primitives.cuh"
 #include "fgn/detail/neighbor_search_impl.hpp"
@@ -21,30 +23,31 @@ __global__ void cell_keys_kernel(GridSpec spec, const Vec3* __restrict__ points,
   order[i] = i;
 }
 
-// cell_begin[c] = first sorted position whose key is >= c, for c in [0, num_cells].
-__global__ void cell_begin_kernel(const std::uint32_t* __restrict__ keys_sorted, std::uint32_t n,
-                                  std::uint32_t num_cells, std::uint32_t* __restrict__ cell_begin) {
-  const std::uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
-  if (c > num_cells) return;
-  std::uint32_t lo = 0, hi = n;
-  while (lo < hi) {
-    const std::uint32_t mid = lo + (hi - lo) / 2;
-    if (keys_sorted[mid] < c) {
-      lo = mid + 1;
-    } else {
-      hi = mid;
-    }
+// After the sort, in one launch over max(n, num_cells + 1) threads: thread t gathers the t-th point
+// in cell order into the 16-byte array, and sets cell_begin[t] = the first sorted position whose key
+// is >= t (a binary search).
+__global__ void finish_bin_kernel(const Vec3* __restrict__ points, const std::uint32_t* __restrict__ keys_sorted,
+                                  const std::uint32_t* __restrict__ order_sorted, std::uint32_t n,
+                                  std::uint32_t num_cells, std::uint32_t index_offset,
+                                  std::uint32_t* __restrict__ cell_begin, Float4* __restrict__ out) {
+  const std::uint32_t t = blockIdx.x * blockDim.x + threadIdx.x;
+  if (t < n) {
+    const std::uint32_t i = order_sorted[t];
+    const Vec3 p = points[i];
+    reinterpret_cast<float4*>(out)[t] = make_float4(p.x, p.y, p.z, __uint_as_float(index_offset + i));
   }
-  cell_begin[c] = lo;
-}
-
-__global__ void gather_sorted_kernel(const Vec3* __restrict__ points, const std::uint32_t* __restrict__ order_sorted,
-                                     std::uint32_t n, std::uint32_t index_offset, Float4* __restrict__ out) {
-  const std::uint32_t k = blockIdx.x * blockDim.x + threadIdx.x;
-  if (k >= n) return;
-  const std::uint32_t i = order_sorted[k];
-  const Vec3 p = points[i];
-  reinterpret_cast<float4*>(out)[k] = make_float4(p.x, p.y, p.z, __uint_as_float(index_offset + i));
+  if (t <= num_cells) {
+    std::uint32_t lo = 0, hi = n;
+    while (lo < hi) {
+      const std::uint32_t mid = lo + (hi - lo) / 2;
+      if (keys_sorted[mid] < t) {
+        lo = mid + 1;
+      } else {
+        hi = mid;
+      }
+    }
+    cell_begin[t] = lo;
+  }
 }
 
 __global__ void __launch_bounds__(block_threads)
@@ -67,9 +70,10 @@ __global__ void __launch_bounds__(block_threads)
 
 __global__ void __launch_bounds__(block_threads)
     fill_neighbors_kernel(GridSetView set, const Vec3* __restrict__ q, std::uint32_t nq, std::uint32_t q_offset,
-                          float r2, const std::uint32_t* __restrict__ offsets, std::uint32_t* __restrict__ indices) {
+                          float r2, const std::uint32_t* __restrict__ offsets, std::uint32_t* __restrict__ indices,
+                          const unsigned long long* __restrict__ total, unsigned long long capacity) {
   const std::uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
-  if (i >= nq) return;
+  if (i >= nq || *total > capacity) return;  // too small: resolve() grows the list and fills it again
   const std::uint32_t self = q_offset == no_index ? no_index : q_offset + i;
   std::uint32_t w = offsets[i];
   for_each_neighbor(set, q[i], self, r2, [&](std::uint32_t j, const Float4&) { indices[w++] = j; });
@@ -86,14 +90,10 @@ void bin_points(Context& ctx, const GridSpec& spec, const Vec3* points, std::uin
     FGN_CUDA_CHECK_LAUNCH(s);
     sort_pairs_async(ctx, a.keys, a.keys_sorted, a.order, a.order_sorted, n, bits_for(cells));
   }
-  cell_begin_kernel<<<grid_size(std::size_t{cells} + 1, block_threads), block_threads, 0, s>>>(a.keys_sorted, n, cells,
-                                                                                                a.cell_begin);
+  const std::size_t threads = std::max<std::size_t>(n, std::size_t{cells} + 1);
+  finish_bin_kernel<<<grid_size(threads, block_threads), block_threads, 0, s>>>(
+      points, a.keys_sorted, a.order_sorted, n, cells, index_offset, a.cell_begin, a.points_sorted);
   FGN_CUDA_CHECK_LAUNCH(s);
-  if (n > 0) {
-    gather_sorted_kernel<<<grid_size(n, block_threads), block_threads, 0, s>>>(points, a.order_sorted, n, index_offset,
-                                                                                a.points_sorted);
-    FGN_CUDA_CHECK_LAUNCH(s);
-  }
 }
 
 void count_and_scan_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq,
@@ -108,11 +108,12 @@ void count_and_scan_neighbors(Context& ctx, const GridSetView& grids, const Vec3
 }
 
 void fill_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset,
-                    float r2, const std::uint32_t* offsets, std::uint32_t* indices) {
+                    float r2, const std::uint32_t* offsets, std::uint32_t* indices, const unsigned long long* total,
+                    std::size_t capacity) {
   if (nq == 0) return;
   cudaStream_t s = to_stream(ctx.stream());
   fill_neighbors_kernel<<<grid_size(nq, block_threads), block_threads, 0, s>>>(grids, q, nq, q_offset, r2, offsets,
-                                                                               indices);
+                                                                               indices, total, capacity);
   FGN_CUDA_CHECK_LAUNCH(s);
 }
 

@@ -107,3 +107,27 @@ float event_elapsed_ms(void* start, void* end) {
 }
 
 }  // namespace fgn::detail::cuda
+
+namespace fgn::detail::cuda {
+
+void graph_capture_begin(StreamHandle s) {
+  FGN_CUDA_CHECK(cudaStreamBeginCapture(to_stream(s), cudaStreamCaptureModeRelaxed));
+}
+
+void* graph_capture_end(StreamHandle s) {
+  cudaGraph_t graph = nullptr;
+  FGN_CUDA_CHECK(cudaStreamEndCapture(to_stream(s), &graph));
+  cudaGraphExec_t exec = nullptr;
+  const cudaError_t e = cudaGraphInstantiate(&exec, graph, 0);
+  cudaGraphDestroy(graph);
+  FGN_CUDA_CHECK(e);
+  return exec;
+}
+
+void graph_launch(void* exec, StreamHandle s) {
+  FGN_CUDA_CHECK(cudaGraphLaunch(static_cast<cudaGraphExec_t>(exec), to_stream(s)));
+}
+
+void graph_destroy(void* exec) noexcept { cudaGraphExecDestroy(static_cast<cudaGraphExec_t>(exec)); }
+
+}  // namespace fgn::detail::cuda

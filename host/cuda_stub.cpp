@@ -26,5 +26,9 @@ void* event_create() { no_cuda(); }
 void event_destroy(void*) noexcept {}
 void event_record(void*, StreamHandle) { no_cuda(); }
 float event_elapsed_ms(void*, void*) { no_cuda(); }
+void graph_capture_begin(StreamHandle) { no_cuda(); }
+void* graph_capture_end(StreamHandle) { no_cuda(); }
+void graph_launch(void*, StreamHandle) { no_cuda(); }
+void graph_destroy(void*) noexcept {}
 
 }  // namespace fgn::detail::cuda

@@ -14,6 +14,7 @@
 #include <limits>
 
 #include "fgn/detail/conjugate_gradient.hpp"
+#include "fgn/detail/mps_cuda.hpp"
 #include "fgn/detail/mps_ops.hpp"
 #include "fgn/detail/parallel.hpp"
 #include "fgn/detail/particle_ops.hpp"
@@ -25,7 +26,6 @@ FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::AdvectOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::CollisionOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyCollisionOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::DensityDivergenceOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::AssembleOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::InitialGuessOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ScatterPressureOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::PressureGradientOp)
@@ -295,10 +295,15 @@ struct MpsSolver::Impl {
     diag.resize(n_solve);
     rhs.resize(n_solve);
     solution.resize(n_solve);
-    detail::parallel_for(ctx, n_solve,
-                         detail::mps::AssembleOp{c, x, ps.kind.data(), ps.number_density.data(), divergence.data(),
-                                                 unknown.data(), star, first_solve, cols.data(), vals.data(),
-                                                 row_len.data(), diag.data(), rhs.data()});
+    const detail::mps::AssembleOp assemble{c,           x,           ps.kind.data(), ps.number_density.data(),
+                                           divergence.data(), unknown.data(), star, first_solve,
+                                           cols.data(), vals.data(), row_len.data(), diag.data(),
+                                           rhs.data()};
+    if (ctx.is_cuda()) {
+      FGN_CUDA_CALL(detail::cuda::assemble_rows(ctx, n_solve, assemble));
+    } else {
+      detail::parallel_for_cpu(n_solve, assemble);
+    }
     detail::parallel_for(ctx, n_solve,
                          detail::mps::InitialGuessOp{ps.pressure.data(), unknown.data(), first_solve,
                                                      settings.cg_warm_start, solution.data()});

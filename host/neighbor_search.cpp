@@ -95,8 +95,8 @@ std::vector<std::vector<std::uint32_t>> NeighborList::rows_to_host() const {
   return rows;
 }
 
-void find_neighbors(Context& ctx, QueryPoints queries, float radius, std::initializer_list<const CellGrid*> grids,
-                    NeighborList& out) {
+void find_neighbors_async(Context& ctx, QueryPoints queries, float radius,
+                          std::initializer_list<const CellGrid*> grids, NeighborList& out) {
   FGN_EXPECTS(grids.size() >= 1 && grids.size() <= static_cast<std::size_t>(detail::max_grids_per_query),
               "find_neighbors takes 1 to ", detail::max_grids_per_query, " grids, got ", grids.size());
   FGN_EXPECTS(out.offsets_.space() == ctx.space(), "NeighborList and Context are on different backends");
@@ -112,42 +112,71 @@ void find_neighbors(Context& ctx, QueryPoints queries, float radius, std::initia
   const float r2 = radius * radius;
   out.radius_ = radius;
   out.rows_ = nq;
+  out.grids_ = set;
+  out.queries_ = queries.points.data();
+  out.query_offset_ = queries.index_offset;
   out.counts_.resize(nq + 1);
   out.offsets_.resize(nq + 1);
 
-  unsigned long long total = 0;
   if (ctx.is_cuda()) {
     out.total_.resize(1);
     FGN_CUDA_CALL(detail::cuda::count_and_scan_neighbors(ctx, set, queries.points.data(), nq, queries.index_offset,
                                                          r2, out.counts_.data(), out.offsets_.data(),
                                                          out.total_.data()));
-    auto* staged = static_cast<unsigned long long*>(ctx.host_staging(sizeof(unsigned long long)));
-    detail::copy_bytes(staged, MemorySpace::host, out.total_.data(), MemorySpace::device, sizeof(unsigned long long),
-                       ctx.stream());
-    ctx.synchronize();
-    total = *staged;
-  } else {
-    total = detail::cpu::count_neighbors(set, queries.points.data(), nq, queries.index_offset, r2, out.counts_.data());
+    FGN_CUDA_CALL(detail::cuda::fill_neighbors(ctx, set, queries.points.data(), nq, queries.index_offset, r2,
+                                               out.offsets_.data(), out.indices_.data(), out.total_.data(),
+                                               out.indices_.capacity()));
+    out.pending_ = true;
+    return;
   }
+  // CPU: the work is done by the time the call returns, so the list is sized exactly.
+  const unsigned long long total =
+      detail::cpu::count_neighbors(set, queries.points.data(), nq, queries.index_offset, r2, out.counts_.data());
   if (total > std::numeric_limits<std::uint32_t>::max())
     throw Error(detail::concat("neighbour list of ", total, " entries exceeds the 2^32-1 entries one list can hold (",
                                nq, " queries at radius ", radius, ")"));
   out.entries_ = static_cast<std::size_t>(total);
   out.indices_.resize(out.entries_);
-  if (ctx.is_cuda()) {
-    FGN_CUDA_CALL(detail::cuda::fill_neighbors(ctx, set, queries.points.data(), nq, queries.index_offset, r2,
-                                               out.offsets_.data(), out.indices_.data()));
-    ctx.synchronize();
-  } else {
-    std::uint32_t* off = out.offsets_.data();
-    std::uint32_t run = 0;
-    for (std::uint32_t i = 0; i < nq; ++i) {
-      off[i] = run;
-      run += out.counts_.data()[i];
-    }
-    off[nq] = run;
-    detail::cpu::fill_neighbors(set, queries.points.data(), nq, queries.index_offset, r2, off, out.indices_.data());
+  std::uint32_t* off = out.offsets_.data();
+  std::uint32_t run = 0;
+  for (std::uint32_t i = 0; i < nq; ++i) {
+    off[i] = run;
+    run += out.counts_.data()[i];
   }
+  off[nq] = run;
+  detail::cpu::fill_neighbors(set, queries.points.data(), nq, queries.index_offset, r2, off, out.indices_.data());
+  out.pending_ = false;
+}
+
+bool resolve(Context& ctx, NeighborList& out) {
+  if (!out.pending_) return true;
+  out.pending_ = false;
+  auto* staged = static_cast<unsigned long long*>(ctx.host_staging(sizeof(unsigned long long)));
+  detail::copy_bytes(staged, MemorySpace::host, out.total_.data(), MemorySpace::device, sizeof(unsigned long long),
+                     ctx.stream());
+  ctx.synchronize();
+  const unsigned long long total = *staged;
+  if (total > std::numeric_limits<std::uint32_t>::max())
+    throw Error(detail::concat("neighbour list of ", total, " entries exceeds the 2^32-1 entries one list can hold (",
+                               out.rows_, " queries at radius ", out.radius_, ")"));
+  out.entries_ = static_cast<std::size_t>(total);
+  if (out.entries_ <= out.indices_.capacity()) {
+    out.indices_.resize(out.entries_);
+    return true;
+  }
+  // Grown with headroom (Buffer::resize adds 25%), then filled again from the same inputs.
+  out.indices_.resize(out.entries_);
+  const float r2 = out.radius_ * out.radius_;
+  FGN_CUDA_CALL(detail::cuda::fill_neighbors(ctx, out.grids_, out.queries_, static_cast<std::uint32_t>(out.rows_),
+                                             out.query_offset_, r2, out.offsets_.data(), out.indices_.data(),
+                                             out.total_.data(), out.indices_.capacity()));
+  return false;
+}
+
+void find_neighbors(Context& ctx, QueryPoints queries, float radius, std::initializer_list<const CellGrid*> grids,
+                    NeighborList& out) {
+  find_neighbors_async(ctx, queries, radius, grids, out);
+  resolve(ctx, out);
 }
 
 }  // namespace fgn

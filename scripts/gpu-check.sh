@@ -1,18 +1,23 @@
 #!/usr/bin/env bash
-# On a GPU machine: build, run the whole test suite, run the CUDA tests under compute-sanitizer
-# (memcheck and racecheck) and the benchmarks. Logs go to $OUT (or ./gpu-out); a summary is printed
-# last. Usage: scripts/gpu-check.sh [all|test|bench]   (environment: FGN_CUDA_ARCH, default 90)
+# On a GPU machine: build, run the test suite, run the CUDA tests under compute-sanitizer (memcheck
+# and racecheck), the benchmarks, the full-resolution dam-break validation and a paper-size dataset
+# generation. Everything is logged; $OUT (or ./gpu-out) receives summary.txt, logs.tar.gz (all logs
+# and JSON results) and the validation plots. A summary is printed last.
+#   scripts/gpu-check.sh [STAGE...]   stages: test cudatest sanitize bench validate generate (default: test sanitize bench)
+#   environment: FGN_CUDA_ARCH (default 90)
 set -uo pipefail
 cd "$(dirname "$0")/.."
-what=${1:-all}
+stages=${*:-test sanitize bench}
 out=${OUT:-gpu-out}
-mkdir -p "$out"
+work=${FGN_GPU_WORK:-/tmp/fgn-gpu-check}
+mkdir -p "$out" "$work"
 arch=${FGN_CUDA_ARCH:-90}
-summary="$out/summary.txt"
+summary="$work/summary.txt"
 : > "$summary"
 note() { echo "$*" | tee -a "$summary"; }
+has() { [[ " $stages " == *" $1 "* ]]; }
 
-note "== $(date -u +%FT%TZ) commit $(git rev-parse --short=12 HEAD 2>/dev/null || echo unknown)"
+note "== $(date -u +%FT%TZ) commit $(git rev-parse --short=12 HEAD 2>/dev/null || echo unknown) stages: $stages"
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv,noheader 2>&1 | sed 's/^/gpu: /' | tee -a "$summary"
 
 step() {  # step NAME TIMEOUT_S LOG COMMAND...
@@ -25,31 +30,61 @@ step() {  # step NAME TIMEOUT_S LOG COMMAND...
   return $rc
 }
 
-step configure 120 "$out/build.log" cmake -S . -B build-gpu -G Ninja -DCMAKE_BUILD_TYPE=Release \
-  -DCMAKE_CUDA_ARCHITECTURES="$arch" || { tail -30 "$out/build.log"; exit 1; }
-step build 400 "$out/build.log" cmake --build build-gpu -j"$(nproc)" || { grep -E 'error|FAILED' "$out/build.log" | head -30; exit 1; }
+finish() {
+  tar -czf "$out/logs.tar.gz" -C "$work" --exclude='*.h5' --exclude='*.xdmf' . 2>/dev/null
+  cp "$summary" "$out/summary.txt"
+  for f in "$work"/dam_break_front.png "$work"/dam_break_column.png; do [ -f "$f" ] && cp "$f" "$out/"; done
+}
+trap finish EXIT
 
-if [ "$what" = all ] || [ "$what" = test ]; then
-  # Tests run 8 at a time; each CPU test gets 2 OpenMP threads so they do not oversubscribe the cores.
-  step ctest 400 "$out/tests.log" env OMP_NUM_THREADS=2 ctest --test-dir build-gpu --output-on-failure -j8
-  grep -E 'tests passed|tests failed|\(Failed\)|\(SEGFAULT\)|\(Timeout\)' "$out/tests.log" | tail -15 | tee -a "$summary"
-  if command -v compute-sanitizer >/dev/null; then
-    step memcheck 300 "$out/sanitizer.log" compute-sanitizer --tool memcheck --error-exitcode 9 \
-      build-gpu/tests/fgn_tests --gtest_filter='*Cuda*'
-    step racecheck 200 "$out/sanitizer.log" compute-sanitizer --tool racecheck --error-exitcode 9 \
-      build-gpu/tests/fgn_tests --gtest_filter='NeighborSearchCuda.*:ConjugateGradientCuda.*:MpsCuda.OneStep*'
-    grep -E 'ERROR SUMMARY|RACECHECK SUMMARY|PASSED|FAILED' "$out/sanitizer.log" | tail -8 | tee -a "$summary"
-  fi
+step configure 120 "$work/build.log" cmake -S . -B build-gpu -G Ninja -DCMAKE_BUILD_TYPE=Release \
+  -DCMAKE_CUDA_ARCHITECTURES="$arch" || { tail -30 "$work/build.log"; exit 1; }
+step build 400 "$work/build.log" cmake --build build-gpu -j"$(nproc)" || { grep -E 'error|FAILED' "$work/build.log" | head -30; exit 1; }
+fgn=build-gpu/fgn
+
+if has test; then
+  # 8 tests at a time, 2 OpenMP threads each, so the CPU tests do not oversubscribe the cores.
+  step ctest 400 "$work/tests.log" env OMP_NUM_THREADS=2 ctest --test-dir build-gpu --output-on-failure -j8
+  grep -E 'tests passed|tests failed|\(Failed\)|\(SEGFAULT\)|\(Timeout\)' "$work/tests.log" | tail -15 | tee -a "$summary"
+elif has cudatest; then
+  step cuda_tests 300 "$work/tests.log" build-gpu/tests/fgn_tests --gtest_filter='*Cuda*'
+  grep -E '^\[  (PASSED|FAILED)|FAILED  \]' "$work/tests.log" | tail -15 | tee -a "$summary"
 fi
 
-if [ "$what" = all ] || [ "$what" = bench ]; then
-  step bench_neighbor 200 "$out/bench.txt" build-gpu/bench/fgn_bench_neighbor_search \
-    --benchmark_out="$out/bench_neighbor.json" --benchmark_out_format=json --benchmark_min_time=0.2
-  step bench_mps_gpu 240 "$out/bench.txt" build-gpu/bench/fgn_bench_mps --backend cuda --steps 100 --warmup 10 \
+if has sanitize && command -v compute-sanitizer >/dev/null; then
+  step memcheck 300 "$work/sanitizer.log" compute-sanitizer --tool memcheck --error-exitcode 9 \
+    build-gpu/tests/fgn_tests --gtest_filter='*Cuda*'
+  step racecheck 200 "$work/sanitizer.log" compute-sanitizer --tool racecheck --error-exitcode 9 \
+    build-gpu/tests/fgn_tests --gtest_filter='NeighborSearchCuda.*:ConjugateGradientCuda.*:MpsCuda.OneStep*'
+  grep -E 'ERROR SUMMARY|RACECHECK SUMMARY|PASSED|FAILED' "$work/sanitizer.log" | tail -8 | tee -a "$summary"
+fi
+
+if has bench; then
+  step bench_neighbor 200 "$work/bench.txt" build-gpu/bench/fgn_bench_neighbor_search \
+    --benchmark_out="$work/bench_neighbor.json" --benchmark_out_format=json --benchmark_min_time=0.2
+  step bench_mps_gpu 240 "$work/bench.txt" build-gpu/bench/fgn_bench_mps --backend cuda --steps 100 --warmup 10 \
     --scenes scenes/dam_collapse_4k.json,scenes/dam_collapse_30k.json,scenes/dam_collapse_200k.json \
-    --json "$out/bench_mps.json"
-  step bench_mps_1m 240 "$out/bench.txt" build-gpu/bench/fgn_bench_mps --backend cuda --steps 30 --warmup 5 \
-    --scenes scenes/dam_collapse_1m.json --json "$out/bench_mps_1m.json"
-  grep -E '^\|' "$out/bench.txt" | tee -a "$summary"
-  grep -E '^BM_' "$out/bench.txt" | awk '{print $1, $2, $3}' | tee -a "$summary"
+    --json "$work/bench_mps.json"
+  step bench_mps_1m 240 "$work/bench.txt" build-gpu/bench/fgn_bench_mps --backend cuda --steps 30 --warmup 5 \
+    --scenes scenes/dam_collapse_1m.json --json "$work/bench_mps_1m.json"
+  grep -E '^\|' "$work/bench.txt" | tee -a "$summary"
+  grep -E '^BM_' "$work/bench.txt" | awk '{print $1, $2, $3}' | tee -a "$summary"
+fi
+
+if has validate; then
+  # Full-resolution quasi-2D dam break (l0 = 0.01 m, 121k particles), compared with the experiments.
+  step dam_break_2d 300 "$work/validate.log" "$fgn" simulate scenes/validation/dam_break_2d.json --backend cuda \
+    --out "$work/dam_break_2d.h5" --overwrite --quiet --timing
+  step validate 120 "$work/validate.log" "$fgn" validate dam-break "$work/dam_break_2d.h5" \
+    --scene scenes/validation/dam_break_2d.json --out "$work"
+  grep -E '^\||PASS|FAIL|done:' "$work/validate.log" | tee -a "$summary"
+fi
+
+if has generate; then
+  # The paper-size training set: 20 scenes x 1000 steps, every step recorded.
+  step generate_train 540 "$work/generate.log" "$fgn" generate scenes/training/case*.json --split train \
+    --steps 1000 --backend cuda --out "$work/train.h5" --overwrite --quiet
+  note "dataset: $(du -h "$work/train.h5" 2>/dev/null | cut -f1) for 20 scenes x 1000 frames; disk free $(df -h "$work" | awk 'NR==2{print $4}')"
+  tail -3 "$work/generate.log" | tee -a "$summary"
+  rm -f "$work/train.h5"
 fi

@@ -301,3 +301,64 @@ TEST(NeighborSearchCuda, BinningMatchesCpu) {
 
 }  // namespace
 }  // namespace fgn
+
+namespace fgn {
+namespace {
+
+TEST(NeighborSearch, AsyncSearchOnTheCpuIsCompleteAtOnce) {
+  const auto pts = test::random_points(500, {0, 0, 0}, {1, 1, 1}, 2);
+  Context ctx(Backend::cpu);
+  auto d = Buffer<Vec3>::from_host(pts, ctx.space());
+  CellGrid grid(ctx.space(), make_grid({0, 0, 0}, {1, 1, 1}, 0.1f));
+  grid.bin_async(ctx, d.view(), 0);
+  NeighborList list(ctx.space());
+  find_neighbors_async(ctx, {d.view(), 0}, 0.1f, {&grid}, list);
+  EXPECT_TRUE(resolve(ctx, list));
+  Rows got = list.rows_to_host();
+  test::sort_rows(got);
+  EXPECT_EQ(got, brute_force(pts, 0, {{&pts, 0}}, 0.1f));
+}
+
+TEST(NeighborSearchCuda, AsyncSearchGrowsAndRefills) {
+  FGN_REQUIRE_CUDA();
+  const auto pts = test::random_points(8000, {0, 0, 0}, {1, 1, 1}, 3);
+  Context ctx(Backend::cuda);
+  auto d = Buffer<Vec3>::from_host(pts, ctx.space());
+  CellGrid grid(ctx.space(), make_grid({0, 0, 0}, {1, 1, 1}, 0.08f));
+  grid.bin_async(ctx, d.view(), 0);
+  NeighborList list(ctx.space());
+  find_neighbors_async(ctx, {d.view(), 0}, 0.08f, {&grid}, list);
+  EXPECT_FALSE(resolve(ctx, list));  // an empty list cannot hold the entries: grown and filled again
+  const Rows first = list.rows_to_host();
+  find_neighbors_async(ctx, {d.view(), 0}, 0.08f, {&grid}, list);
+  EXPECT_TRUE(resolve(ctx, list));  // now it fits
+  EXPECT_EQ(list.rows_to_host(), first);
+  EXPECT_EQ(first, self_neighbors(Backend::cpu, pts, 0.08f, grid.spec()));
+}
+
+TEST(NeighborSearchCuda, GraphReplayEqualsDirectSearch) {
+  FGN_REQUIRE_CUDA();
+  const auto a = test::random_points(6000, {0, 0, 0}, {1, 1, 1}, 4);
+  const auto b = test::random_points(6000, {0, 0, 0}, {1, 1, 1}, 5);
+  Context ctx(Backend::cuda);
+  auto d = Buffer<Vec3>::from_host(a, ctx.space());
+  const GridSpec spec = make_grid({0, 0, 0}, {1, 1, 1}, 0.07f);
+  CellGrid grid(ctx.space(), spec);
+  NeighborList list(ctx.space());
+  auto rebuild = [&] {
+    grid.bin_async(ctx, d.view(), 0);
+    find_neighbors_async(ctx, {d.view(), 0}, 0.07f, {&grid}, list);
+  };
+  ctx.run_graph(1, rebuild);  // direct run: sizes everything
+  resolve(ctx, list);
+  for (int round = 0; round < 3; ++round) {  // capture, then replays, on changing positions
+    d.copy_from_host((round % 2 ? a : b).data(), a.size());
+    ctx.run_graph(1, rebuild);
+    const bool fitted = resolve(ctx, list);
+    EXPECT_TRUE(fitted) << "round " << round;  // the same point count fits the grown list (25% headroom)
+    EXPECT_EQ(list.rows_to_host(), self_neighbors(Backend::cpu, round % 2 ? a : b, 0.07f, spec)) << "round " << round;
+  }
+}
+
+}  // namespace
+}  // namespace fgn

@@ -36,7 +36,18 @@ struct SimulateOptions {
   bool quiet = false;
   bool timing = false;
   bool compress = false;
+  std::string log;
 };
+
+// "run.h5" -> "run_steps.csv": the per-step log written next to the trajectory.
+std::string default_log(const std::string& trajectory) {
+  const std::size_t dot = trajectory.rfind('.');
+  const std::size_t slash = trajectory.find_last_of('/');
+  const std::string base = (dot == std::string::npos || (slash != std::string::npos && dot < slash))
+                               ? trajectory
+                               : trajectory.substr(0, dot);
+  return base + "_steps.csv";
+}
 
 std::string default_output(const Scene& scene) {
   if (!scene.output.path.empty()) return scene.output.path;
@@ -90,9 +101,15 @@ int run_simulation(const SimulateOptions& o) {
                  scene.name.c_str(), o.scene.c_str(), counts.fluid, counts.wall, counts.dummy,
                  static_cast<long long>(scene.run.steps), scene.physics.dt, o.solver.c_str(),
                  device_description(backend).c_str());
-    std::fprintf(stderr, "  writing %s every %lld steps\n", out.c_str(), static_cast<long long>(scene.output.every));
+    std::fprintf(stderr, "  writing %s every %lld steps, a per-step log to %s\n", out.c_str(),
+                 static_cast<long long>(scene.output.every), (o.log.empty() ? default_log(out) : o.log).c_str());
   }
   write_state(writer, solver);
+  const std::string log_path = o.log.empty() ? default_log(out) : o.log;
+  std::FILE* log = std::fopen(log_path.c_str(), "w");
+  FGN_EXPECTS(log != nullptr, "cannot write the step log ", log_path);
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> log_closer(log, &std::fclose);
+  std::fprintf(log, "step,time_s,cg_iterations,cg_converged,cg_residual,cg_relative_residual,unknowns,max_speed,fluid,removed\n");
 
   interrupted = 0;
   auto previous = std::signal(SIGINT, on_interrupt);
@@ -109,6 +126,9 @@ int run_simulation(const SimulateOptions& o) {
       worst_residual = std::max(worst_residual, st.cg_relative_residual);
       if (!st.cg_converged) ++not_converged;
       max_speed = std::max(max_speed, st.max_speed);
+      std::fprintf(log, "%lld,%.6f,%d,%d,%.6e,%.6e,%u,%.6g,%zu,%zu\n", static_cast<long long>(st.step), solver.time(),
+                   st.cg_iterations, st.cg_converged ? 1 : 0, st.cg_residual, st.cg_relative_residual, st.unknowns,
+                   st.max_speed, st.fluid, st.removed);
       const bool frame_due = st.step % scene.output.every == 0 || st.step == scene.run.steps;
       if (frame_due) write_state(writer, solver);
       std::ostringstream detail;
@@ -176,6 +196,7 @@ void add_simulate_command(CLI::App& app) {
       ->check(CLI::PositiveNumber);
   cmd->add_option("--cg-max-iterations", opts->cg_max_iterations, "CG iteration cap (default: the scene's)")
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--log", opts->log, "Per-step CSV log (CG iterations and residual, unknowns, max speed; default: <out>_steps.csv)");
   cmd->add_flag("--overwrite", opts->overwrite, "Replace an existing trajectory file");
   cmd->add_flag("--compress", opts->compress, "Compress the trajectory (shuffle + deflate)");
   cmd->add_flag("--timing", opts->timing, "Report the time per step of each stage");

@@ -4,6 +4,8 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
+#include <functional>
 #include <memory>
 
 #include "fgn/backend.hpp"
@@ -34,6 +36,13 @@ class Context {
   // A small pinned host staging area (for reading back counts without a pageable copy).
   void* host_staging(std::size_t bytes);
 
+  // Runs `enqueue` — which must only enqueue work on this context's stream: no synchronisation, no
+  // host reads, no allocation — through a CUDA graph kept under `key`. A call with a new key runs the
+  // work directly (buffers take their sizes) and drops the graph; the next call with that key
+  // captures it; later ones replay it. The key must change whenever a size or pointer the work uses
+  // changes. On the CPU backend the work simply runs.
+  void run_graph(std::uint64_t key, const std::function<void()>& enqueue);
+
  private:
   void release() noexcept;
 
@@ -43,6 +52,9 @@ class Context {
   std::size_t scratch_bytes_ = 0;
   void* staging_ = nullptr;
   std::size_t staging_bytes_ = 0;
+  void* graph_ = nullptr;
+  std::uint64_t graph_key_ = 0;
+  bool graph_seen_ = false;
 };
 
 }  // namespace fgn

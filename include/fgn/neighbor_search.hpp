@@ -66,8 +66,9 @@ struct QueryPoints {
 };
 
 class NeighborList;
-void find_neighbors(Context& ctx, QueryPoints queries, float radius, std::initializer_list<const CellGrid*> grids,
-                    NeighborList& out);
+void find_neighbors_async(Context& ctx, QueryPoints queries, float radius,
+                          std::initializer_list<const CellGrid*> grids, NeighborList& out);
+bool resolve(Context& ctx, NeighborList& list);
 
 // Neighbour lists in compressed sparse rows: the neighbours of query i are
 // indices[offsets[i] .. offsets[i+1]).
@@ -76,7 +77,10 @@ class NeighborList {
   explicit NeighborList(MemorySpace space = MemorySpace::host);
 
   std::size_t num_rows() const { return rows_; }
+  // Entries of the last search (known on the host once it is resolved).
   std::size_t num_entries() const { return entries_; }
+  // Entries the list holds without growing.
+  std::size_t capacity() const { return indices_.capacity(); }
   float radius() const { return radius_; }
   Span<const std::uint32_t> offsets() const { return {offsets_.data(), rows_ + 1}; }
   Span<const std::uint32_t> indices() const { return {indices_.data(), entries_}; }
@@ -85,17 +89,34 @@ class NeighborList {
   std::vector<std::vector<std::uint32_t>> rows_to_host() const;
 
  private:
-  friend void find_neighbors(Context&, QueryPoints, float, std::initializer_list<const CellGrid*>, NeighborList&);
+  friend void find_neighbors_async(Context&, QueryPoints, float, std::initializer_list<const CellGrid*>,
+                                   NeighborList&);
+  friend bool resolve(Context&, NeighborList&);
   Buffer<std::uint32_t> counts_, offsets_, indices_;
   Buffer<unsigned long long> total_;
   std::size_t rows_ = 0, entries_ = 0;
   float radius_ = 0.f;
+  // The last search, for a refill after growing.
+  detail::GridSetView grids_;
+  const Vec3* queries_ = nullptr;
+  std::uint32_t query_offset_ = no_index;
+  bool pending_ = false;
 };
 
 // Every point j of the grids with distance2(x_i, x_j) < radius² (strict) and j != i, for each query
-// i; within a row, grid by grid in the order given, each in cell order. Returns when the list is
-// complete (one synchronisation, to size it). Every grid must support the radius.
+// i; within a row, grid by grid in the order given, each in cell order. Every grid must support the
+// radius. Returns with the list complete and its size known (one synchronisation on the GPU).
 void find_neighbors(Context& ctx, QueryPoints queries, float radius, std::initializer_list<const CellGrid*> grids,
                     NeighborList& out);
+
+// The same search, only enqueued (no synchronisation: it can be captured in a CUDA graph): counts,
+// offsets and the entries that fit the list's present capacity are written.
+void find_neighbors_async(Context& ctx, QueryPoints queries, float radius,
+                          std::initializer_list<const CellGrid*> grids, NeighborList& out);
+// Completes a search of find_neighbors_async: synchronises to learn its size, and when the entries did
+// not fit, grows the list and fills it again from the same grids and queries (which must not have
+// changed). Returns false in that case, to tell the caller that work enqueued between the search and
+// this call saw an incomplete list.
+bool resolve(Context& ctx, NeighborList& list);
 
 }  // namespace fgn

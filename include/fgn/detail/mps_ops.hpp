@@ -180,36 +180,54 @@ struct AssembleOp {
   std::uint32_t* row_len;
   double* diag;
   double* b;
-  FGN_HD void operator()(std::uint32_t r) const {
-    const std::uint32_t off = nbr.offsets[r];
-    if (!unknown[r]) {
-      row_len[r] = 0;
-      diag[r] = 1.0;
-      b[r] = 0.0;
-      return;
-    }
+
+  // Rows that are not unknowns: identity, b = 0.
+  FGN_HD void identity_row(std::uint32_t r) const {
+    row_len[r] = 0;
+    diag[r] = 1.0;
+    b[r] = 0.0;
+  }
+  // Neighbour entry k of row r: returns its weight w(r_ij, re_lap) (0 beyond re_lap) and whether it
+  // is an off-diagonal entry (j an unknown), with its column.
+  FGN_HD float entry(std::uint32_t r, std::uint32_t k, bool& off_diagonal, std::uint32_t& col) const {
+    const std::uint32_t j = nbr.indices[k];
+    const float d2 = distance2(x[j], x[first + r]);
+    off_diagonal = false;
+    if (d2 >= c.re_lap * c.re_lap) return 0.f;
+    const float w = mps_weight(distance_of(d2), c.re_lap);
+    off_diagonal = w > 0.f && j >= first && kind[j] != ParticleKind::dummy && unknown[j - first];
+    col = j - first;
+    return w;
+  }
+  FGN_HD void finish_row(std::uint32_t r, float sum_w, std::uint32_t len) const {
     const std::uint32_t i = first + r;
-    const Vec3 xi = x[i];
-    const float re2 = c.re_lap * c.re_lap;
-    float sum_w = 0.f;
-    std::uint32_t len = 0;
-    for (std::uint32_t k = off; k < nbr.offsets[r + 1]; ++k) {
-      const std::uint32_t j = nbr.indices[k];
-      const float d2 = distance2(x[j], xi);
-      if (d2 >= re2) continue;
-      const float w = mps_weight(distance_of(d2), c.re_lap);
-      sum_w += w;
-      if (w > 0.f && j >= first && kind[j] != ParticleKind::dummy && unknown[j - first]) {
-        cols[off + len] = j - first;
-        vals[off + len] = c.lap_coef * w;
-        ++len;
-      }
-    }
     row_len[r] = len;
     diag[r] = static_cast<double>(c.lap_coef) * sum_w;
     const double rho = c.rho, dt = c.dt;
     b[r] = c.gamma * (rho / (dt * dt)) * (static_cast<double>(number_density[i]) - c.n0) / c.n0 -
            (1.0 - c.gamma) * (rho / dt) * static_cast<double>(divergence[r]);
+  }
+  // The row in entry order (CPU; the GPU runs the same entries a warp at a time, keeping this order).
+  FGN_HD void operator()(std::uint32_t r) const {
+    if (!unknown[r]) {
+      identity_row(r);
+      return;
+    }
+    const std::uint32_t off = nbr.offsets[r];
+    float sum_w = 0.f;
+    std::uint32_t len = 0;
+    for (std::uint32_t k = off; k < nbr.offsets[r + 1]; ++k) {
+      bool keep;
+      std::uint32_t col = 0;
+      const float w = entry(r, k, keep, col);
+      sum_w += w;
+      if (keep) {
+        cols[off + len] = col;
+        vals[off + len] = c.lap_coef * w;
+        ++len;
+      }
+    }
+    finish_row(r, sum_w, len);
   }
 };
 

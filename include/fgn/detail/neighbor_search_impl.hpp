@@ -35,8 +35,10 @@ void bin_points(Context& ctx, const GridSpec& spec, const Vec3* points, std::uin
 void count_and_scan_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq,
                               std::uint32_t q_offset, float r2, std::uint32_t* counts, std::uint32_t* offsets,
                               unsigned long long* total);
+// Fills the list when its total (device) fits `capacity`; does nothing otherwise.
 void fill_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset,
-                    float r2, const std::uint32_t* offsets, std::uint32_t* indices);
+                    float r2, const std::uint32_t* offsets, std::uint32_t* indices, const unsigned long long* total,
+                    std::size_t capacity);
 }  // namespace cuda
 
 }  // namespace fgn::detail

@@ -79,14 +79,20 @@ void parallel_count(Context& ctx, std::size_t n, const Op& op, std::uint32_t* ou
   *out = static_cast<std::uint32_t>(c);
 }
 
+// The CPU half of parallel_for (for operations whose GPU launch is written separately).
+template <class Op>
+void parallel_for_cpu(std::size_t n, const Op& op) {
+#pragma omp parallel for schedule(static)
+  for (std::int64_t i = 0; i < static_cast<std::int64_t>(n); ++i) op(static_cast<std::uint32_t>(i));
+}
+
 template <class Op>
 void parallel_for(Context& ctx, std::size_t n, const Op& op) {
   if (n == 0) return;
   if (ctx.is_cuda()) {
     FGN_CUDA_CALL(cuda::ForEach<Op>::run(ctx, static_cast<std::uint32_t>(n), op));
   } else {
-#pragma omp parallel for schedule(static)
-    for (std::int64_t i = 0; i < static_cast<std::int64_t>(n); ++i) op(static_cast<std::uint32_t>(i));
+    parallel_for_cpu(n, op);
   }
 }
 

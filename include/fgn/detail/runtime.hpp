@@ -61,3 +61,11 @@ void event_record(void* e, StreamHandle s);
 // Milliseconds between two recorded events; waits for `end`.
 float event_elapsed_ms(void* start, void* end);
 }  // namespace fgn::detail::cuda
+
+namespace fgn::detail::cuda {
+// Stream capture into an executable CUDA graph (relaxed mode: other threads may use CUDA meanwhile).
+void graph_capture_begin(StreamHandle s);
+void* graph_capture_end(StreamHandle s);  // returns the instantiated graph
+void graph_launch(void* exec, StreamHandle s);
+void graph_destroy(void* exec) noexcept;
+}  // namespace fgn::detail::cuda
