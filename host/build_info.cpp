@@ -1,9 +1,20 @@
 #include "fgn/build_info.hpp"
 
+#include <ctime>
+
 namespace fgn {
 
 const char* git_commit() { return FGN_GIT_COMMIT; }
 const char* build_type() { return FGN_BUILD_TYPE; }
 const char* source_dir() { return FGN_SOURCE_DIR; }
+
+std::string utc_timestamp() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
 
 }  // namespace fgn

@@ -3,7 +3,6 @@
 
 #include <chrono>
 #include <cstdio>
-#include <ctime>
 #include <utility>
 
 #include "fgn/build_info.hpp"
@@ -17,15 +16,6 @@ namespace {
 
 constexpr const char* format_name = "fgn-dataset";
 constexpr hsize_t chunk_rows = 32768;
-
-std::string utc_now() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
 
 std::string scene_group_name(std::size_t k) {
   char buf[16];
@@ -85,7 +75,7 @@ DatasetWriter::DatasetWriter(const std::string& path, bool overwrite) : impl_(st
   h5::write_attribute_int64(impl_->file, "format_version", dataset_format_version);
   h5::write_attribute_string(impl_->file, "git_commit", git_commit());
   h5::write_attribute_string(impl_->file, "fgn_version", version_string);
-  h5::write_attribute_string(impl_->file, "created", utc_now());
+  h5::write_attribute_string(impl_->file, "created", utc_timestamp());
   impl_->scenes = h5::create_group(impl_->file, "scenes");
 }
 
