@@ -50,21 +50,40 @@ __global__ void finish_bin_kernel(const Vec3* __restrict__ points, const std::ui
   }
 }
 
+// A warp per query, a lane per stencil cell (27 of 32 lanes; see for_each_neighbor_in_stencil_cell):
+// the chain of dependent loads per thread is one cell long instead of 27, which is what bounds the
+// search's latency on small sets. Counts are summed over the warp; the fill gives each lane its
+// offset by an exclusive scan over the lanes, so the entries land in for_each_neighbor's order.
+constexpr unsigned warps_per_block = block_threads / 32;
+
+__device__ __forceinline__ std::uint32_t lane_count(const GridSetView& set, Vec3 q, std::uint32_t self, float r2,
+                                                    unsigned lane) {
+  std::uint32_t c = 0;
+  if (lane < 27)
+    for (int s = 0; s < set.count; ++s)
+      for_each_neighbor_in_stencil_cell(set.grids[s], cell_of(set.grids[s].spec, q), static_cast<int>(lane), q, self,
+                                        r2, [&](std::uint32_t, const Float4&) { ++c; });
+  return c;
+}
+
 __global__ void __launch_bounds__(block_threads)
     count_neighbors_kernel(GridSetView set, const Vec3* __restrict__ q, std::uint32_t nq, std::uint32_t q_offset,
                            float r2, std::uint32_t* __restrict__ counts, unsigned long long* __restrict__ total) {
-  const std::uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+  const unsigned lane = threadIdx.x & 31u;
+  const std::uint32_t i = blockIdx.x * warps_per_block + (threadIdx.x >> 5);
   std::uint32_t c = 0;
   if (i < nq) {
     const std::uint32_t self = q_offset == no_index ? no_index : q_offset + i;
-    for_each_neighbor(set, q[i], self, r2, [&](std::uint32_t, const Float4&) { ++c; });
-    counts[i] = c;
-  } else if (i == nq) {
+    c = lane_count(set, q[i], self, r2, lane);
+#pragma unroll
+    for (int off = 16; off > 0; off >>= 1) c += __shfl_xor_sync(0xffffffffu, c, off);
+    if (lane == 0) counts[i] = c;
+  } else if (i == nq && lane == 0) {
     counts[i] = 0;  // the scan's extra element: offsets[nq] becomes the total
   }
   using Reduce = cub::BlockReduce<unsigned long long, block_threads>;
   __shared__ typename Reduce::TempStorage temp;
-  const unsigned long long block_total = Reduce(temp).Sum(static_cast<unsigned long long>(c));
+  const unsigned long long block_total = Reduce(temp).Sum(lane == 0 ? static_cast<unsigned long long>(c) : 0ull);
   if (threadIdx.x == 0 && block_total > 0) atomicAdd(total, block_total);
 }
 
@@ -72,11 +91,33 @@ __global__ void __launch_bounds__(block_threads)
     fill_neighbors_kernel(GridSetView set, const Vec3* __restrict__ q, std::uint32_t nq, std::uint32_t q_offset,
                           float r2, const std::uint32_t* __restrict__ offsets, std::uint32_t* __restrict__ indices,
                           const unsigned long long* __restrict__ total, unsigned long long capacity) {
-  const std::uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+  const unsigned lane = threadIdx.x & 31u;
+  const std::uint32_t i = blockIdx.x * warps_per_block + (threadIdx.x >> 5);
   if (i >= nq || *total > capacity) return;  // too small: resolve() grows the list and fills it again
   const std::uint32_t self = q_offset == no_index ? no_index : q_offset + i;
+  const Vec3 qi = q[i];
   std::uint32_t w = offsets[i];
-  for_each_neighbor(set, q[i], self, r2, [&](std::uint32_t j, const Float4&) { indices[w++] = j; });
+  // Grid by grid: each lane's cell count, an exclusive scan over the lanes, then the writes.
+  for (int s = 0; s < set.count; ++s) {
+    const GridView& g = set.grids[s];
+    const Int3 c = cell_of(g.spec, qi);
+    std::uint32_t n = 0;
+    if (lane < 27)
+      for_each_neighbor_in_stencil_cell(g, c, static_cast<int>(lane), qi, self, r2,
+                                        [&](std::uint32_t, const Float4&) { ++n; });
+    std::uint32_t before = n;
+#pragma unroll
+    for (int off = 1; off < 32; off <<= 1) {
+      const std::uint32_t v = __shfl_up_sync(0xffffffffu, before, off);
+      if (lane >= static_cast<unsigned>(off)) before += v;
+    }
+    const std::uint32_t all = __shfl_sync(0xffffffffu, before, 31);
+    std::uint32_t at = w + before - n;
+    if (lane < 27)
+      for_each_neighbor_in_stencil_cell(g, c, static_cast<int>(lane), qi, self, r2,
+                                        [&](std::uint32_t j, const Float4&) { indices[at++] = j; });
+    w += all;
+  }
 }
 
 }  // namespace
@@ -101,8 +142,8 @@ void count_and_scan_neighbors(Context& ctx, const GridSetView& grids, const Vec3
                               unsigned long long* total) {
   cudaStream_t s = to_stream(ctx.stream());
   FGN_CUDA_CHECK(cudaMemsetAsync(total, 0, sizeof(unsigned long long), s));
-  count_neighbors_kernel<<<grid_size(std::size_t{nq} + 1, block_threads), block_threads, 0, s>>>(grids, q, nq, q_offset,
-                                                                                                  r2, counts, total);
+  count_neighbors_kernel<<<grid_size(std::size_t{nq} + 1, warps_per_block), block_threads, 0, s>>>(
+      grids, q, nq, q_offset, r2, counts, total);
   FGN_CUDA_CHECK_LAUNCH(s);
   exclusive_sum_async(ctx, counts, offsets, std::size_t{nq} + 1);
 }
@@ -112,8 +153,8 @@ void fill_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::
                     std::size_t capacity) {
   if (nq == 0) return;
   cudaStream_t s = to_stream(ctx.stream());
-  fill_neighbors_kernel<<<grid_size(nq, block_threads), block_threads, 0, s>>>(grids, q, nq, q_offset, r2, offsets,
-                                                                               indices, total, capacity);
+  fill_neighbors_kernel<<<grid_size(nq, warps_per_block), block_threads, 0, s>>>(grids, q, nq, q_offset, r2, offsets,
+                                                                                 indices, total, capacity);
   FGN_CUDA_CHECK_LAUNCH(s);
 }
 

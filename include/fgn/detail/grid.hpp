@@ -120,6 +120,24 @@ FGN_HD FGN_FORCEINLINE void for_each_neighbor(const GridView& g, Vec3 q, std::ui
   }
 }
 
+// The same walk split by stencil cell, for a warp that gives each of the 27 cells to one lane: cell
+// k (0..26) is (dz, dy, dx) = (k / 9, k / 3 % 3, k % 3) − 1, so visiting k = 0..26 in turn gives
+// exactly for_each_neighbor's order. Returns false (and visits nothing) for cells outside the grid.
+template <class F>
+FGN_HD FGN_FORCEINLINE bool for_each_neighbor_in_stencil_cell(const GridView& g, Int3 c, int k, Vec3 q,
+                                                             std::uint32_t self, float r2, F&& f) {
+  const int x = c.x + k % 3 - 1, y = c.y + (k / 3) % 3 - 1, z = c.z + k / 9 - 1;
+  if (x < 0 || y < 0 || z < 0 || x >= g.spec.dims[0] || y >= g.spec.dims[1] || z >= g.spec.dims[2]) return false;
+  const std::uint32_t cell = cell_index(g.spec, Int3{x, y, z});
+  const std::uint32_t begin = load_index(g.cell_begin + cell), end = load_index(g.cell_begin + cell + 1);
+  for (std::uint32_t p = begin; p < end; ++p) {
+    const Float4 pt = load_point(g.points + p);
+    const std::uint32_t j = bits_from_float(pt.w);
+    if (j != self && distance2(xyz(pt), q) < r2) f(j, pt);
+  }
+  return true;
+}
+
 template <class F>
 FGN_HD FGN_FORCEINLINE void for_each_neighbor(const GridSetView& set, Vec3 q, std::uint32_t self, float r2, F&& f) {
   for (int s = 0; s < set.count; ++s) for_each_neighbor(set.grids[s], q, self, r2, f);
