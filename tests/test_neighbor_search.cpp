@@ -362,3 +362,31 @@ TEST(NeighborSearchCuda, GraphReplayEqualsDirectSearch) {
 
 }  // namespace
 }  // namespace fgn
+
+namespace fgn {
+namespace {
+
+// The GPU walks the 27 stencil cells one lane each; visiting them in lane order must give the CPU
+// walk's entries in the CPU walk's order (also at the grid's edges and for points outside it).
+TEST(NeighborSearch, StencilCellWalkEqualsTheRowWalk) {
+  const auto pts = test::random_points(3000, {-0.2f, -0.2f, -0.2f}, {1.2f, 1.2f, 1.2f}, 8);
+  Context ctx(Backend::cpu);
+  auto d = Buffer<Vec3>::from_host(pts, ctx.space());
+  CellGrid grid(ctx.space(), make_grid({0, 0, 0}, {1, 1, 1}, 0.1f));
+  grid.bin_async(ctx, d.view(), 0);
+  const detail::GridView g = grid.view();
+  const float r2 = 0.1f * 0.1f;
+  for (std::size_t i = 0; i < pts.size(); i += 7) {
+    std::vector<std::uint32_t> rows, cells;
+    detail::for_each_neighbor(g, pts[i], static_cast<std::uint32_t>(i), r2,
+                              [&](std::uint32_t j, const Float4&) { rows.push_back(j); });
+    const detail::Int3 c = detail::cell_of(g.spec, pts[i]);
+    for (int k = 0; k < 27; ++k)
+      detail::for_each_neighbor_in_stencil_cell(g, c, k, pts[i], static_cast<std::uint32_t>(i), r2,
+                                                [&](std::uint32_t j, const Float4&) { cells.push_back(j); });
+    ASSERT_EQ(cells, rows) << "point " << i;
+  }
+}
+
+}  // namespace
+}  // namespace fgn
