@@ -1,0 +1,164 @@
+// Operations that build the FGN graphs (fgn_graphs.hpp) on either backend.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+#include "fgn/config.hpp"
+#include "fgn/detail/mps_kernels.hpp"
+#include "fgn/particles.hpp"
+#include "fgn/vec3.hpp"
+
+namespace fgn::detail::graph {
+
+// used[j] = 1 for every boundary particle j < nb that a row of the list reaches. Several rows may
+// write the same 1: a benign race, the result does not depend on the order.
+struct MarkUsedOp {
+  const std::uint32_t* offsets;
+  const std::uint32_t* indices;
+  std::uint32_t nb;
+  std::uint32_t* used;
+  FGN_HD void operator()(std::uint32_t r) const {
+    for (std::uint32_t e = offsets[r]; e < offsets[r + 1]; ++e) {
+      const std::uint32_t j = indices[e];
+      if (j < nb) used[j] = 1u;
+    }
+  }
+};
+
+// Nodes of graph 1: fluid particle k is node k; used boundary particle j is node nf + slot[j].
+struct AdvectionNodesOp {
+  const std::uint32_t* used;
+  const std::uint32_t* slot;
+  std::uint32_t nb, nf;
+  std::uint32_t* node_particle;
+  FGN_HD void operator()(std::uint32_t i) const {  // over nf + nb
+    if (i < nf) {
+      node_particle[i] = nb + i;
+    } else {
+      const std::uint32_t j = i - nf;
+      if (used[j]) node_particle[nf + slot[j]] = j;
+    }
+  }
+};
+
+// Edges of row r (centre node r, particle first + r) from a list of global particle indices.
+struct AdvectionEdgesOp {
+  const std::uint32_t* offsets;
+  const std::uint32_t* indices;
+  const std::uint32_t* slot;
+  const Vec3* x;
+  std::uint32_t nb, nf;
+  float cutoff;
+  std::uint32_t* src;
+  std::uint32_t* dst;
+  float* weight;
+  float* distance;
+  FGN_HD void operator()(std::uint32_t r) const {
+    const Vec3 xi = x[nb + r];
+    for (std::uint32_t e = offsets[r]; e < offsets[r + 1]; ++e) {
+      const std::uint32_t j = indices[e];
+      src[e] = j >= nb ? j - nb : nf + slot[j];
+      dst[e] = r;
+      const float d = std::sqrt(distance2(x[j], xi));
+      distance[e] = d;
+      weight[e] = mps_weight(d, cutoff);
+    }
+  }
+};
+
+// offsets[r] for rows without edges (sources only): all equal to the edge count.
+struct FillOp {
+  std::uint32_t value;
+  std::uint32_t* out;
+  FGN_HD void operator()(std::uint32_t i) const { out[i] = value; }
+};
+
+struct IotaOp {
+  std::uint32_t* out;
+  FGN_HD void operator()(std::uint32_t i) const { out[i] = i; }
+};
+
+// Close pairs: keep an edge of graph 1 when its ends are closer than the cutoff at x and the source
+// is no dummy. count: per row; fill: writes the kept edges in order at offsets_out[r].
+struct ClosePairsOp {
+  const std::uint32_t* offsets;
+  const std::uint32_t* src;
+  const std::uint32_t* node_particle;
+  const Vec3* x;
+  const ParticleKind* kind;
+  float cutoff2;
+  std::uint32_t* counts;             // count pass (fill pass: null)
+  const std::uint32_t* offsets_out;  // fill pass
+  std::uint32_t* src_out;
+  std::uint32_t* dst_out;
+  float* distance_out;
+  FGN_HD bool keep(std::uint32_t r, std::uint32_t e, float& d2) const {
+    const std::uint32_t j = node_particle[src[e]];
+    if (kind[j] == ParticleKind::dummy) return false;
+    d2 = distance2(x[j], x[node_particle[r]]);
+    return d2 < cutoff2;
+  }
+  FGN_HD void operator()(std::uint32_t r) const {
+    std::uint32_t n = 0, w = counts ? 0u : offsets_out[r];
+    for (std::uint32_t e = offsets[r]; e < offsets[r + 1]; ++e) {
+      float d2 = 0.f;
+      if (!keep(r, e, d2)) continue;
+      if (counts) {
+        ++n;
+      } else {
+        src_out[w] = src[e];
+        dst_out[w] = r;
+        distance_out[w] = std::sqrt(d2);
+        ++w;
+      }
+    }
+    if (counts) counts[r] = n;
+  }
+};
+
+// Graph 2 nodes: node_particle[slot[i]] = i for carried particles; their positions.
+struct CarriedNodesOp {
+  const std::uint8_t* carry;
+  const std::uint32_t* slot;
+  const Vec3* x;
+  std::uint32_t* node_particle;
+  Vec3* node_x;
+  FGN_HD void operator()(std::uint32_t i) const {
+    if (carry[i]) {
+      node_particle[slot[i]] = i;
+      node_x[slot[i]] = x[i];
+    }
+  }
+};
+
+struct FlagToCountOp {
+  const std::uint8_t* flags;
+  std::uint32_t* out;
+  FGN_HD void operator()(std::uint32_t i) const { out[i] = flags[i] ? 1u : 0u; }
+};
+
+// Edges of graph 2 (node indices in the list already).
+struct NodeEdgesOp {
+  const std::uint32_t* offsets;
+  const std::uint32_t* indices;
+  const Vec3* node_x;
+  float cutoff;
+  std::uint32_t* src;
+  std::uint32_t* dst;
+  float* weight;
+  float* distance;
+  FGN_HD void operator()(std::uint32_t r) const {
+    const Vec3 xi = node_x[r];
+    for (std::uint32_t e = offsets[r]; e < offsets[r + 1]; ++e) {
+      const std::uint32_t j = indices[e];
+      src[e] = j;
+      dst[e] = r;
+      const float d = std::sqrt(distance2(node_x[j], xi));
+      distance[e] = d;
+      weight[e] = mps_weight(d, cutoff);
+    }
+  }
+};
+
+}  // namespace fgn::detail::graph
