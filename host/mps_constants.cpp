@@ -63,4 +63,16 @@ LatticeConstants compute_lattice_constants(const HostParticles& particles, float
   return c;
 }
 
+LatticeConstants initial_lattice_constants(const HostParticles& particles, float l0, float re_n_l0, float re_lap_l0) {
+  if (particles.counts().fluid > 0) return compute_lattice_constants(particles, l0, re_n_l0, re_lap_l0);
+  HostParticles cube;
+  for (int k = -4; k <= 4; ++k)
+    for (int j = -4; j <= 4; ++j)
+      for (int i = -4; i <= 4; ++i)
+        cube.push_back({i * l0, j * l0, k * l0}, {},
+                       (i == 0 && j == 0 && k == 0) ? ParticleKind::fluid : ParticleKind::wall);
+  cube.sort_by_kind();
+  return compute_lattice_constants(cube, l0, re_n_l0, re_lap_l0);
+}
+
 }  // namespace fgn

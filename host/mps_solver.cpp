@@ -20,6 +20,7 @@
 #include "fgn/detail/particle_ops.hpp"
 #include "fgn/detail/primitives.hpp"
 #include "fgn/neighbor_search.hpp"
+#include "fluid_bookkeeping.hpp"
 
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ViscosityOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::AdvectOp)
@@ -30,41 +31,36 @@ FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::InitialGuessOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ScatterPressureOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::PressureGradientOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyPressureOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::KeepInsideOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::ScatterKeptOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::GatherFluidOp)
-FGN_DECLARE_CUDA_MAX(fgn::detail::HealthOp)
 FGN_DECLARE_CUDA_COUNT(fgn::detail::FlagCountOp)
 
 namespace fgn {
 
-namespace {
-// Particles that left the domain are looked for every this many steps (the search clamps outliers
-// into edge cells, so a few steps outside cost nothing but time).
-constexpr std::int64_t removal_every = 10;
-// Fluid particles are reordered by cell every this many steps, so neighbour gathers stay local.
-constexpr std::int64_t reorder_every = 20;
+namespace detail::mps {
 
-// One fluid-sized copy of the per-particle state (snapshot, reorder scratch).
-struct FluidCopy {
-  Buffer<Vec3> x, u;
-  Buffer<float> p, n;
-  Buffer<std::uint32_t> id;
-  explicit FluidCopy(MemorySpace s) : x(s), u(s), p(s), n(s), id(s) {}
-  void resize(std::size_t nf) {
-    x.resize(nf);
-    u.resize(nf);
-    p.resize(nf);
-    n.resize(nf);
-    id.resize(nf);
-  }
-};
-
-template <class T>
-void copy_range(T* dst, const T* src, std::size_t count, MemorySpace space, detail::StreamHandle stream) {
-  if (count > 0) detail::copy_bytes(dst, space, src, space, count * sizeof(T), stream);
+Coefficients make_coefficients(const Scene& scene, const LatticeConstants& lattice) {
+  const PhysicalParameters& phys = scene.physics;
+  const MpsSettings& m = scene.solver.mps;
+  const float l0 = phys.l0;
+  const float d = 3.f;
+  Coefficients c;
+  c.dt = phys.dt;
+  c.rho = phys.density;
+  c.nu = phys.viscosity;
+  c.g = phys.gravity;
+  c.re_n = m.re_number_density * l0;
+  c.re_lap = m.re_laplacian * l0;
+  c.n0 = static_cast<float>(lattice.n0);
+  c.lap_coef = static_cast<float>(2.0 * d / (lattice.lambda * lattice.n0_lap));
+  c.grad_coef = static_cast<float>(d / lattice.n0);
+  const float cd = m.collision_distance * l0;
+  c.col_dist2 = cd * cd;
+  c.col_factor = 0.5f * (1.f + m.restitution);
+  c.beta = m.surface_beta;
+  c.gamma = m.gamma;
+  return c;
 }
-}  // namespace
+
+}  // namespace detail::mps
 
 std::vector<std::string> mps_stage_names() {
   return {"neighbor_search", "viscosity", "collision", "density", "assemble", "pressure_solve", "correction",
@@ -88,11 +84,8 @@ struct MpsSolver::Impl {
   Buffer<float> vals;
   Buffer<double> diag, rhs, solution;
   detail::ConjugateGradient cg;
-  FluidCopy snapshot, scratch;
-  Buffer<std::uint32_t> keep, slot, map;
-  Buffer<std::uint32_t> step_info;  // [0]: largest health value (float bits), [1]: pressure unknowns
+  FluidBookkeeping book;
   std::int64_t steps = 0;
-  std::size_t removed = 0;
   MpsStepStats stats;
   MpsObserver* observer = nullptr;
   std::unique_ptr<StageTimer> timer;
@@ -117,30 +110,9 @@ struct MpsSolver::Impl {
         rhs(context.space()),
         solution(context.space()),
         cg(context.space()),
-        snapshot(context.space()),
-        scratch(context.space()),
-        keep(context.space()),
-        slot(context.space()),
-        map(context.space()),
-        step_info(2, context.space()) {
-    const PhysicalParameters& phys = scene.physics;
-    const float l0 = phys.l0;
-    lattice = initial_lattice_constants(initial, l0);
-    const float d = 3.f;
-    c.dt = phys.dt;
-    c.rho = phys.density;
-    c.nu = phys.viscosity;
-    c.g = phys.gravity;
-    c.re_n = settings.re_number_density * l0;
-    c.re_lap = settings.re_laplacian * l0;
-    c.n0 = static_cast<float>(lattice.n0);
-    c.lap_coef = static_cast<float>(2.0 * d / (lattice.lambda * lattice.n0_lap));
-    c.grad_coef = static_cast<float>(d / lattice.n0);
-    const float cd = settings.collision_distance * l0;
-    c.col_dist2 = cd * cd;
-    c.col_factor = 0.5f * (1.f + settings.restitution);
-    c.beta = settings.surface_beta;
-    c.gamma = settings.gamma;
+        book(context, ps) {
+    lattice = initial_lattice_constants(initial, scene.physics.l0, settings.re_number_density, settings.re_laplacian);
+    c = detail::mps::make_coefficients(scene, lattice);
     FGN_EXPECTS(settings.re_number_density <= settings.re_laplacian,
                 "solver.mps.re_number_density must not exceed solver.mps.re_laplacian");
 
@@ -152,20 +124,6 @@ struct MpsSolver::Impl {
     boundary_grid.bin_async(ctx, Span<const Vec3>(ps.position.data(), nb), 0);
     stats.fluid = ps.fluid_count();
     ctx.synchronize();
-  }
-
-  // n0, n0_lap, λ of the initial lattice; a scene without fluid takes them from a perfect lattice.
-  LatticeConstants initial_lattice_constants(const HostParticles& initial, float l0) const {
-    if (initial.counts().fluid > 0)
-      return compute_lattice_constants(initial, l0, settings.re_number_density, settings.re_laplacian);
-    HostParticles cube;
-    for (int k = -4; k <= 4; ++k)
-      for (int j = -4; j <= 4; ++j)
-        for (int i = -4; i <= 4; ++i)
-          cube.push_back({i * l0, j * l0, k * l0}, {}, (i == 0 && j == 0 && k == 0) ? ParticleKind::fluid
-                                                                                     : ParticleKind::wall);
-    cube.sort_by_kind();
-    return compute_lattice_constants(cube, l0, settings.re_number_density, settings.re_laplacian);
   }
 
   std::uint32_t nd() const { return static_cast<std::uint32_t>(ps.dummy_count()); }
@@ -180,76 +138,13 @@ struct MpsSolver::Impl {
     if (timer) timer->mark(stage);
   }
 
-  // Applies a map (new fluid row k ← old fluid row map[k], count entries) to the fluid state.
-  void gather_fluid(const std::uint32_t* map_data, std::size_t count) {
-    scratch.resize(count);
-    const std::uint32_t first = nb();
-    detail::parallel_for(ctx, count,
-                         detail::GatherFluidOp{map_data, first, ps.position.data(), ps.velocity.data(),
-                                               ps.pressure.data(), ps.number_density.data(), ps.id.data(),
-                                               scratch.x.data(), scratch.u.data(), scratch.p.data(),
-                                               scratch.n.data(), scratch.id.data()});
-    const MemorySpace sp = ctx.space();
-    copy_range(ps.position.data() + first, scratch.x.data(), count, sp, ctx.stream());
-    copy_range(ps.velocity.data() + first, scratch.u.data(), count, sp, ctx.stream());
-    copy_range(ps.pressure.data() + first, scratch.p.data(), count, sp, ctx.stream());
-    copy_range(ps.number_density.data() + first, scratch.n.data(), count, sp, ctx.stream());
-    copy_range(ps.id.data() + first, scratch.id.data(), count, sp, ctx.stream());
-  }
-
-  void remove_outside_domain() {
-    const std::uint32_t n = nf();
-    if (n == 0) return;
-    keep.resize(n);
-    slot.resize(n);
-    map.resize(n);
-    detail::parallel_for(ctx, n, detail::KeepInsideOp{ps.position.data(), nb(), domain.min, domain.max, keep.data()});
-    const std::uint32_t kept = detail::exclusive_scan(ctx, keep.data(), slot.data(), n);
-    if (kept == n) return;
-    detail::parallel_for(ctx, n, detail::ScatterKeptOp{keep.data(), slot.data(), map.data()});
-    gather_fluid(map.data(), kept);
-    ps.truncate_fluid(kept);
-    removed += n - kept;
-  }
-
-  void reorder_fluid() {
-    const std::uint32_t n = nf();
-    if (n < 2) return;
-    fluid_grid.bin_async(ctx, fluid_positions(), nb());
-    gather_fluid(fluid_grid.sorted_order().data(), n);
-  }
-
-  void take_snapshot() {
-    const std::uint32_t n = nf(), first = nb();
-    snapshot.resize(n);
-    const MemorySpace sp = ctx.space();
-    copy_range(snapshot.x.data(), ps.position.data() + first, n, sp, ctx.stream());
-    copy_range(snapshot.u.data(), ps.velocity.data() + first, n, sp, ctx.stream());
-    copy_range(snapshot.p.data(), ps.pressure.data() + first, n, sp, ctx.stream());
-    copy_range(snapshot.n.data(), ps.number_density.data() + first, n, sp, ctx.stream());
-    copy_range(snapshot.id.data(), ps.id.data() + first, n, sp, ctx.stream());
-  }
-
-  void restore_snapshot() {
-    const std::uint32_t n = nf(), first = nb();
-    const MemorySpace sp = ctx.space();
-    copy_range(ps.position.data() + first, snapshot.x.data(), n, sp, ctx.stream());
-    copy_range(ps.velocity.data() + first, snapshot.u.data(), n, sp, ctx.stream());
-    copy_range(ps.pressure.data() + first, snapshot.p.data(), n, sp, ctx.stream());
-    copy_range(ps.number_density.data() + first, snapshot.n.data(), n, sp, ctx.stream());
-    copy_range(ps.id.data() + first, snapshot.id.data(), n, sp, ctx.stream());
-    ctx.synchronize();
-  }
-
   detail::mps::NeighborRows rows_of(const NeighborList& l) const {
     return {l.offsets().data(), l.indices().data()};
   }
 
   void step() {
     if (timer) timer->begin_step();
-    if (steps > 0 && steps % removal_every == 0) remove_outside_domain();
-    if (steps % reorder_every == 0) reorder_fluid();
-    take_snapshot();
+    book.begin_step(steps, domain, fluid_grid);
     mark(mps_bookkeeping);
 
     const std::uint32_t n_fluid = nf(), n_solve = nsolve(), first_fluid = nb(), first_solve = nd();
@@ -329,32 +224,14 @@ struct MpsSolver::Impl {
     mark(mps_correction);
 
     // Health: NaN or a runaway particle stops the run with the state of before this step.
-    detail::parallel_max(ctx, n_fluid, detail::HealthOp{x, u, first_fluid}, reinterpret_cast<float*>(step_info.data()));
-    detail::parallel_count(ctx, n_solve, detail::FlagCountOp{unknown.data()}, step_info.data() + 1);
-    auto* info = static_cast<std::uint32_t*>(ctx.host_staging(2 * sizeof(std::uint32_t)));
-    detail::copy_bytes(info, MemorySpace::host, step_info.data(), ctx.space(), 2 * sizeof(std::uint32_t), ctx.stream());
-    ctx.synchronize();
-    const float max_speed = float_from_bits(info[0]);
-    const std::uint32_t unknowns = info[1];
+    book.health_async();
+    detail::parallel_count(ctx, n_solve, detail::FlagCountOp{unknown.data()}, book.extra_slot());
+    std::uint32_t unknowns = 0;
+    const float max_speed = book.read_health(&unknowns);
     mark(mps_bookkeeping);
     if (timer) timer->end_step();
-
-    const std::int64_t this_step = steps + 1;
-    const float limit = scene.solver.max_speed;
-    if (!std::isfinite(max_speed) || max_speed > limit) {
-      restore_snapshot();
-      if (!std::isfinite(max_speed))
-        throw SimulationError(detail::concat("MPS step ", this_step, " (t = ", this_step * c.dt,
-                                             " s) produced a non-finite position or velocity; the state of step ",
-                                             steps, " is kept"),
-                              this_step);
-      throw SimulationError(detail::concat("MPS step ", this_step, " (t = ", this_step * c.dt,
-                                           " s): a particle reached ", max_speed,
-                                           " m/s, above solver.max_speed = ", limit,
-                                           " m/s (the run is unstable); the state of step ", steps, " is kept"),
-                            this_step);
-    }
-    steps = this_step;
+    book.check(max_speed, scene.solver.max_speed, steps + 1, c.dt, "MPS");
+    steps += 1;
     stats.step = steps;
     stats.cg_iterations = cgr.iterations;
     stats.cg_converged = cgr.converged;
@@ -363,7 +240,7 @@ struct MpsSolver::Impl {
     stats.max_speed = max_speed;
     stats.unknowns = unknowns;
     stats.fluid = n_fluid;
-    stats.removed = removed;
+    stats.removed = book.removed();
   }
 };
 

@@ -11,5 +11,6 @@ void add_simulate_command(CLI::App& app);
 void add_generate_command(CLI::App& app);
 void add_validate_command(CLI::App& app);
 void add_render_command(CLI::App& app);
+void add_train_command(CLI::App& app);
 
 }  // namespace fgn::cli

@@ -21,6 +21,17 @@ class DeviceError : public std::runtime_error {
   explicit DeviceError(const std::string& what) : std::runtime_error(what) {}
 };
 
+// A run that went bad (NaN, a runaway particle). The solver's state has been put back to the last
+// good state (before the failing step) when this is thrown.
+class SimulationError : public Error {
+ public:
+  SimulationError(const std::string& what, long long step) : Error(what), step_(step) {}
+  long long step() const { return step_; }
+
+ private:
+  long long step_;
+};
+
 namespace detail {
 template <class... Args>
 std::string concat(Args&&... args) {

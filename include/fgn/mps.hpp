@@ -18,17 +18,6 @@
 
 namespace fgn {
 
-// A run that went bad (NaN, a runaway particle). The solver's state has been put back to the last
-// good state (before the failing step) when this is thrown.
-class SimulationError : public Error {
- public:
-  SimulationError(const std::string& what, std::int64_t step) : Error(what), step_(step) {}
-  std::int64_t step() const { return step_; }
-
- private:
-  std::int64_t step_;
-};
-
 struct MpsStepStats {
   std::int64_t step = 0;           // number of the step just taken (the state is at time step · dt)
   int cg_iterations = 0;

@@ -21,4 +21,8 @@ struct LatticeConstants {
 LatticeConstants compute_lattice_constants(const HostParticles& particles, float l0, float re_n_l0 = 2.1f,
                                            float re_lap_l0 = 3.1f);
 
+// The same, or, for a configuration without fluid, those of a perfect cubic lattice.
+LatticeConstants initial_lattice_constants(const HostParticles& particles, float l0, float re_n_l0 = 2.1f,
+                                           float re_lap_l0 = 3.1f);
+
 }  // namespace fgn

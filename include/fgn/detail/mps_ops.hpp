@@ -32,6 +32,18 @@ struct Coefficients {
   float gamma = 0.f;               // PPE source: weight of the density term
 };
 
+}  // namespace fgn::detail::mps
+
+namespace fgn {
+struct Scene;
+struct LatticeConstants;
+}  // namespace fgn
+
+namespace fgn::detail::mps {
+
+// The coefficients of a scene's MPS operators from its settings and its initial lattice (host).
+Coefficients make_coefficients(const Scene& scene, const LatticeConstants& lattice);
+
 struct NeighborRows {
   const std::uint32_t* offsets = nullptr;
   const std::uint32_t* indices = nullptr;

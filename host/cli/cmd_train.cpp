@@ -1,0 +1,134 @@
+// `fgn train --net NET --data DATA.h5 --out MODEL.h5`: trains networks on MPS labels.
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "cli/commands.hpp"
+#include "fgn/backend.hpp"
+#include "fgn/build_info.hpp"
+#include "fgn/context.hpp"
+#include "fgn/error.hpp"
+#include "fgn/nn/model.hpp"
+#include "fgn/training.hpp"
+
+namespace fgn::cli {
+namespace {
+
+struct TrainCommand {
+  std::string net = "all";
+  std::vector<std::string> data;
+  std::string out, base, checkpoint, log, backend = "auto";
+  int epochs = 10, lr_step = 3, layers = -1, latent = -1;
+  double lr = 1e-3, lr_gamma = 1.0 / 3.0, holdout = 0.1, cutoff = -1;
+  std::size_t max_frames = 0;
+  std::uint64_t seed = 0;
+  bool resume = false, overwrite = false, quiet = false;
+};
+
+int run_train(const TrainCommand& c) {
+  const Backend backend = resolve_backend(c.backend);
+  std::vector<nn::NetRole> roles;
+  if (c.net == "all") {
+    roles = {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure};
+  } else {
+    roles = {nn::parse_net_role(c.net)};
+  }
+  FGN_EXPECTS(!c.resume || roles.size() == 1, "--resume continues one network: give --net");
+  if (!c.overwrite) {
+    std::ifstream exists(c.out);
+    FGN_EXPECTS(!exists.good(), c.out, " exists (use --overwrite to replace it)");
+  }
+  const TrainingData data = load_training_data(c.data);
+  nn::FgnModel model;
+  if (!c.base.empty()) {
+    model = nn::load_model(c.base);
+    FGN_EXPECTS(std::abs(model.l0 - data.l0) <= 1e-6f * data.l0, c.base, ": trained at l0 = ", model.l0,
+                ", the data has l0 = ", data.l0);
+  }
+  model.l0 = data.l0;
+  model.dt = data.dt;
+  model.description = "FGN model trained by fgn train on " + std::to_string(data.scenes.size()) + " scenes";
+  std::FILE* log = nullptr;
+  if (!c.log.empty()) {
+    log = std::fopen(c.log.c_str(), "w");
+    FGN_EXPECTS(log != nullptr, "cannot write the training log ", c.log);
+    std::fprintf(log, "net,epoch,train_loss,holdout_loss,learning_rate,seconds,ms_per_step,steps\n");
+  }
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> log_closer(log, [](std::FILE* f) { return f ? std::fclose(f) : 0; });
+  Context ctx(backend);
+  if (!c.quiet)
+    std::fprintf(stderr, "fgn train: %zu scenes, %zu frames, l0 %g m, dt %g s, on %s\n", data.scenes.size(),
+                 data.frames(), data.l0, data.dt, device_description(backend).c_str());
+  for (nn::NetRole role : roles) {
+    TrainSettings st;
+    st.role = role;
+    st.config = nn::default_config(role);
+    if (c.layers >= 0) st.config.layers = c.layers;
+    if (c.latent > 0) st.config.latent = c.latent;
+    st.cutoff_l0 = c.cutoff > 0 ? static_cast<float>(c.cutoff) : nn::default_cutoff(role);
+    st.epochs = c.epochs;
+    st.learning_rate = c.lr;
+    st.lr_step_epochs = c.lr_step;
+    st.lr_gamma = c.lr_gamma;
+    st.holdout = c.holdout;
+    st.max_frames = c.max_frames;
+    st.seed = c.seed;
+    st.checkpoint = c.checkpoint.empty() ? c.out + "." + nn::to_string(role) + ".ckpt" : c.checkpoint;
+    st.resume = c.resume;
+    const char* name = nn::to_string(role);
+    nn::NetModel net = train_network(ctx, data, st, [&](const EpochReport& r) {
+      if (!c.quiet)
+        std::fprintf(stderr, "%-9s epoch %2d/%d  train %.4e  held out %.4e  lr %.2e  %.1f s (%.2f ms/step)\n", name,
+                     r.epoch, st.epochs, r.train_loss, r.holdout_loss, r.learning_rate, r.seconds, r.ms_per_step);
+      if (log) {
+        std::fprintf(log, "%s,%d,%.6e,%.6e,%.3e,%.3f,%.4f,%zu\n", name, r.epoch, r.train_loss, r.holdout_loss,
+                     r.learning_rate, r.seconds, r.ms_per_step, r.steps);
+        std::fflush(log);
+      }
+    });
+    model.slot(role) = std::move(net);
+    // The model file holds every network finished so far: a run stopped later loses nothing done.
+    nn::save_model(c.out, model, true);
+    std::remove(st.checkpoint.c_str());
+  }
+  if (!c.quiet) std::fprintf(stderr, "wrote %s\n", c.out.c_str());
+  return 0;
+}
+
+}  // namespace
+
+void add_train_command(CLI::App& app) {
+  auto c = std::make_shared<TrainCommand>();
+  auto* cmd = app.add_subcommand("train", "Train the networks on MPS labels (datasets of fgn generate)");
+  cmd->add_option("--net", c->net, "advection, collision, pressure or all")
+      ->check(CLI::IsMember({"advection", "collision", "pressure", "all"}))
+      ->capture_default_str();
+  cmd->add_option("--data", c->data, "Dataset files (fgn generate)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("-o,--out", c->out, "Model file to write")->required();
+  cmd->add_option("--base", c->base, "Model whose other networks the output keeps")->check(CLI::ExistingFile);
+  cmd->add_option("--epochs", c->epochs, "Epochs")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--lr", c->lr, "Adam learning rate")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--lr-step", c->lr_step, "Epochs between learning-rate decays")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--lr-gamma", c->lr_gamma, "Learning-rate decay factor")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--holdout", c->holdout, "Fraction of every scene's last frames held out")->capture_default_str();
+  cmd->add_option("--max-frames", c->max_frames, "Training frames per epoch (0: all)")->capture_default_str();
+  cmd->add_option("--seed", c->seed, "Seed (initialisation, shuffling)")->capture_default_str();
+  cmd->add_option("--layers", c->layers, "Message-passing layers (default: the paper's)");
+  cmd->add_option("--latent", c->latent, "Embedding width (default 64)");
+  cmd->add_option("--cutoff", c->cutoff, "Graph radius in units of l0 (default: the net's)");
+  cmd->add_option("--backend", c->backend, "auto, cpu or cuda")->check(CLI::IsMember({"auto", "cpu", "cuda"}))->capture_default_str();
+  cmd->add_option("--checkpoint", c->checkpoint, "Checkpoint file (default: <out>.<net>.ckpt)");
+  cmd->add_flag("--resume", c->resume, "Continue from the checkpoint");
+  cmd->add_option("--log", c->log, "CSV log of the epochs");
+  cmd->add_flag("--overwrite", c->overwrite, "Replace an existing model file");
+  cmd->add_flag("-q,--quiet", c->quiet, "No progress output");
+  cmd->callback([c] {
+    const int rc = run_train(*c);
+    if (rc != 0) throw CLI::RuntimeError(rc);
+  });
+}
+
+}  // namespace fgn::cli

@@ -1,0 +1,234 @@
+// The FGN step pipeline (include/fgn/fgn_solver.hpp): one orchestrator for both backends, built from
+// the graph builder, the feature operations, the networks and the MPS operators it shares with the
+// classical solver (number density, pressure gradient, correction).
+#include "fgn/fgn_solver.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "fgn/detail/fgn_feature_ops.hpp"
+#include "fgn/detail/fgn_step_ops.hpp"
+#include "fgn/detail/mps_ops.hpp"
+#include "fgn/detail/parallel.hpp"
+#include "fgn/error.hpp"
+#include "fgn/fgn_graphs.hpp"
+#include "fgn/neighbor_search.hpp"
+#include "fgn/nn/networks.hpp"
+#include "fluid_bookkeeping.hpp"
+
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::AdvectionFeaturesOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::CollisionFeaturesOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::PressureFeaturesOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::fgn_step::AdvectOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::fgn_step::CollideOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::fgn_step::ScatterPressureOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::DensityDivergenceOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::PressureGradientOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyPressureOp)
+
+namespace fgn {
+
+namespace ft = detail::features;
+
+std::vector<std::string> fgn_stage_names() {
+  return {"graph1", "advection_net", "collision_net", "number_density", "graph2", "pressure_net", "correction",
+          "bookkeeping"};
+}
+
+namespace {
+// One network with its parameters on the device and its scratch.
+struct NetRun {
+  nn::NetModel model;
+  nn::Network<float> net;
+  Buffer<float> params;
+  nn::NetworkCache<float> cache;
+  nn::Matrix<float> features, out;
+  ft::Standardizer in, outs;
+  NetRun(const nn::NetModel& m, MemorySpace s)
+      : model(m), net(m.config, s), params(s), cache(s), features(s), out(s),
+        in(ft::make_standardizer(m.input_mean, m.input_std)), outs(ft::make_standardizer(m.output_mean, m.output_std)) {
+    params.copy_from_host(m.parameters.data(), m.parameters.size());
+  }
+  void run(Context& ctx, const NodeGraph& g, std::uint32_t output_rows) {
+    nn::GraphBatch<float> b;
+    b.graph = g.view();
+    b.edge_weight = g.weight.data();
+    b.features = features.view();
+    b.output_rows = output_rows;
+    net.forward(ctx, params.data(), b, out, &cache);
+  }
+};
+}  // namespace
+
+struct FgnSolver::Impl {
+  Context& ctx;
+  Scene scene;
+  LatticeConstants lattice;
+  detail::mps::Coefficients c;
+  Aabb domain;
+  ParticleSet ps;
+  NetRun adv, col, prs;
+  float r_adv, r_col, r_prs;
+  GraphBuilder builder;
+  NodeGraph graph1, pairs, graph2;
+  CellGrid boundary_grid, fluid_grid;  // the number-density search (2.1 l0)
+  NeighborList list_n;
+  Buffer<Vec3> accel, dv;
+  Buffer<float> divergence;
+  Buffer<std::uint8_t> carry;
+  FluidBookkeeping book;
+  std::int64_t steps = 0;
+  FgnStepStats stats;
+  std::unique_ptr<StageTimer> timer;
+
+  Impl(Context& context, const Scene& s, const HostParticles& initial, const nn::FgnModel& model)
+      : ctx(context),
+        scene(s),
+        lattice(initial_lattice_constants(initial, s.physics.l0, s.solver.mps.re_number_density,
+                                          s.solver.mps.re_laplacian)),
+        c(detail::mps::make_coefficients(s, lattice)),
+        domain(scene_domain(s, initial)),
+        ps(initial, context.space()),
+        adv(model.net(nn::NetRole::advection), context.space()),
+        col(model.net(nn::NetRole::collision), context.space()),
+        prs(model.net(nn::NetRole::pressure), context.space()),
+        r_adv(adv.model.cutoff_l0 * s.physics.l0),
+        r_col(col.model.cutoff_l0 * s.physics.l0),
+        r_prs(prs.model.cutoff_l0 * s.physics.l0),
+        builder(context, make_grid(domain.min, domain.max, std::max({r_adv, r_prs, c.re_n}))),
+        graph1(context.space()),
+        pairs(context.space()),
+        graph2(context.space()),
+        boundary_grid(context.space(), make_grid(domain.min, domain.max, c.re_n)),
+        fluid_grid(context.space(), boundary_grid.spec()),
+        list_n(context.space()),
+        accel(context.space()),
+        dv(context.space()),
+        divergence(context.space()),
+        carry(context.space()),
+        book(context, ps) {
+    const auto nb = static_cast<std::uint32_t>(ps.boundary_count());
+    const Span<const Vec3> boundary(ps.position.data(), nb);
+    builder.set_boundary(ctx, boundary);
+    boundary_grid.bin_async(ctx, boundary, 0);
+    stats.fluid = ps.fluid_count();
+    ctx.synchronize();
+  }
+
+  void mark(int stage) {
+    if (timer) timer->mark(stage);
+  }
+
+  void step() {
+    if (timer) timer->begin_step();
+    book.begin_step(steps, domain, fluid_grid);
+    mark(fgn_bookkeeping);
+    const auto nd = static_cast<std::uint32_t>(ps.dummy_count()), nb = static_cast<std::uint32_t>(ps.boundary_count());
+    const auto nf = static_cast<std::uint32_t>(ps.fluid_count()), n = static_cast<std::uint32_t>(ps.size());
+    Vec3* x = ps.position.data();
+    Vec3* v = ps.velocity.data();
+    const float dt = scene.physics.dt;
+    accel.resize(nf);
+    dv.resize(nf);
+
+    // Graph 1 on xⁿ; advection net (eqs. 18–20).
+    builder.build_advection(ctx, Span<const Vec3>(x, n), nb, r_adv, graph1);
+    mark(fgn_graph1);
+    adv.features.resize(graph1.num_nodes, 8);
+    const float log_nu = std::log10(std::max(scene.physics.viscosity, 1e-12f));
+    detail::parallel_for(ctx, graph1.num_nodes,
+                         ft::AdvectionFeaturesOp{graph1.node_particle.data(), v, ps.kind.data(), scene.physics.gravity,
+                                                 log_nu, adv.in, adv.features.data()});
+    adv.run(ctx, graph1, nf);
+    detail::parallel_for(ctx, nf,
+                         detail::fgn_step::AdvectOp{adv.out.data(), adv.outs, scene.physics.gravity, dt, nb, x, v,
+                                                    accel.data()});
+    mark(fgn_advection);
+
+    // Collision net on graph 1's close pairs at x* (eqs. 21–23); skipped when there are none.
+    builder.build_collision(ctx, graph1, Span<const Vec3>(x, n), Span<const ParticleKind>(ps.kind.data(), n), r_col,
+                            pairs);
+    stats.collision_pairs = pairs.num_edges;
+    if (pairs.num_edges > 0) {
+      col.features.resize(pairs.num_edges, 6);
+      detail::parallel_for(ctx, pairs.num_edges,
+                           ft::CollisionFeaturesOp{pairs.src.data(), pairs.dst.data(), pairs.node_particle.data(), x, v,
+                                                   col.in, col.features.data()});
+      col.run(ctx, pairs, pairs.num_nodes);
+      detail::parallel_for(ctx, nf, detail::fgn_step::CollideOp{col.out.data(), col.outs, dt, nb, x, v, dv.data()});
+    }
+    mark(fgn_collision);
+
+    // Number density at x** (the MPS formula, at re_n) and the particles carrying pressure.
+    const std::uint32_t n_solve = n - nd;
+    const Span<const Vec3> solver_x(x + nd, n_solve);
+    fluid_grid.bin_async(ctx, Span<const Vec3>(x + nb, nf), nb);
+    find_neighbors(ctx, {solver_x, nd}, c.re_n, {&boundary_grid, &fluid_grid}, list_n);
+    const detail::mps::NeighborRows rows{list_n.offsets().data(), list_n.indices().data()};
+    divergence.resize(n_solve);
+    carry.resize(n_solve);
+    detail::parallel_for(ctx, n_solve,
+                         detail::mps::DensityDivergenceOp{c, x, v, rows, nd, ps.number_density.data(),
+                                                          divergence.data(), carry.data()});
+    mark(fgn_density);
+
+    // Graph 2 and the pressure net (eq. 24).
+    builder.build_pressure(ctx, solver_x, Span<const std::uint8_t>(carry.data(), n_solve), r_prs, graph2);
+    stats.pressure_nodes = graph2.num_nodes;
+    mark(fgn_graph2);
+    ps.pressure.fill_zero(ctx.stream());
+    if (graph2.num_nodes > 0) {
+      prs.features.resize(graph2.num_nodes, 5);
+      detail::parallel_for(ctx, graph2.num_nodes,
+                           ft::PressureFeaturesOp{graph2.node_particle.data(), v + nd, ps.number_density.data() + nd,
+                                                  ps.kind.data() + nd, 1.f / c.n0, prs.in, prs.features.data()});
+      prs.run(ctx, graph2, graph2.num_nodes);
+      detail::parallel_for(ctx, graph2.num_nodes,
+                           detail::fgn_step::ScatterPressureOp{prs.out.data(), graph2.node_particle.data(), prs.outs,
+                                                               nd, ps.pressure.data()});
+    }
+    mark(fgn_pressure);
+
+    // The MPS pressure gradient and the final update (eqs. 25–26).
+    detail::parallel_for(ctx, nf,
+                         detail::mps::PressureGradientOp{c, x, ps.pressure.data(), rows, nb, nb - nd, accel.data()});
+    detail::parallel_for(ctx, nf, detail::mps::ApplyPressureOp{dt, x, v, accel.data(), nb});
+    mark(fgn_correction);
+
+    book.health_async();
+    const float max_speed = book.read_health();
+    mark(fgn_bookkeeping);
+    if (timer) timer->end_step();
+    book.check(max_speed, scene.solver.max_speed, steps + 1, dt, "FGN");
+    steps += 1;
+    stats.step = steps;
+    stats.max_speed = max_speed;
+    stats.fluid = nf;
+    stats.removed = book.removed();
+  }
+};
+
+FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& model,
+                     const std::string& model_path) {
+  nn::check_model_for_scene(model, model_path, scene);
+  impl_ = std::make_unique<Impl>(ctx, scene, initial, model);
+}
+FgnSolver::~FgnSolver() = default;
+
+void FgnSolver::step() { impl_->step(); }
+const ParticleSet& FgnSolver::particles() const { return impl_->ps; }
+std::int64_t FgnSolver::steps_taken() const { return impl_->steps; }
+double FgnSolver::time() const { return static_cast<double>(impl_->steps) * impl_->scene.physics.dt; }
+const FgnStepStats& FgnSolver::last_stats() const { return impl_->stats; }
+const LatticeConstants& FgnSolver::lattice() const { return impl_->lattice; }
+const Aabb& FgnSolver::domain() const { return impl_->domain; }
+void FgnSolver::enable_timing(bool on) {
+  if (on && !impl_->timer) impl_->timer = std::make_unique<StageTimer>(impl_->ctx, fgn_stage_names());
+  if (!on) impl_->timer.reset();
+}
+const StageTimer* FgnSolver::timer() const { return impl_->timer.get(); }
+void FgnSolver::reset_timing() {
+  if (impl_->timer) impl_->timer->reset();
+}
+
+}  // namespace fgn

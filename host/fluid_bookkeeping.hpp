@@ -1,0 +1,56 @@
+// What both solvers do to their fluid particles besides the physics: a copy of the state before each
+// step (so a failing step can be undone), removal of particles that left the domain, reordering by
+// cell (so neighbour gathers stay local), and the health check after a step. Private to host/.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "fgn/context.hpp"
+#include "fgn/neighbor_search.hpp"
+#include "fgn/particles.hpp"
+#include "fgn/scene.hpp"
+
+namespace fgn {
+
+class FluidBookkeeping {
+ public:
+  // Particles that left the domain are looked for every this many steps (the search clamps outliers
+  // into edge cells, so a few steps outside cost nothing but time).
+  static constexpr std::int64_t removal_every = 10;
+  // Fluid particles are reordered by cell every this many steps.
+  static constexpr std::int64_t reorder_every = 20;
+
+  FluidBookkeeping(Context& ctx, ParticleSet& ps);
+
+  // Before step `steps` (0-based): removal and reordering when due, then the snapshot.
+  void begin_step(std::int64_t steps, const Aabb& domain, CellGrid& fluid_grid);
+  // Enqueues the health value (largest fluid speed, +inf for non-finite state) into device memory.
+  void health_async();
+  // Reads it (synchronises). `extra` is a second uint32 the caller had enqueued into extra_slot().
+  float read_health(std::uint32_t* extra = nullptr);
+  std::uint32_t* extra_slot() { return info_.data() + 1; }
+  // Throws SimulationError after restoring the snapshot when the step went bad.
+  void check(float max_speed, float limit, std::int64_t step, float dt, const char* solver);
+  void restore();
+  std::size_t removed() const { return removed_; }
+
+ private:
+  struct Copy {
+    Buffer<Vec3> x, u;
+    Buffer<float> p, n;
+    Buffer<std::uint32_t> id;
+    explicit Copy(MemorySpace s) : x(s), u(s), p(s), n(s), id(s) {}
+    void resize(std::size_t nf);
+  };
+  void gather(const std::uint32_t* map, std::size_t count);
+  void remove_outside(const Aabb& domain);
+
+  Context& ctx_;
+  ParticleSet& ps_;
+  Copy snapshot_, scratch_;
+  Buffer<std::uint32_t> keep_, slot_, map_, info_;
+  std::size_t removed_ = 0;
+};
+
+}  // namespace fgn

@@ -1,0 +1,260 @@
+// Model files (docs/model_format.md).
+#include "fgn/nn/model.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+
+#include "fgn/build_info.hpp"
+#include "fgn/config.hpp"
+#include "fgn/error.hpp"
+#include "hdf5_util.hpp"
+
+namespace fgn::nn {
+
+namespace {
+
+constexpr const char* format_name = "fgn-model";
+const NetRole all_roles[] = {NetRole::advection, NetRole::collision, NetRole::pressure};
+
+nlohmann::json config_to_json(const NetworkConfig& c) {
+  return {{"kind", c.kind == NetworkConfig::Kind::node ? "node" : "edge"},
+          {"inputs", c.inputs},
+          {"outputs", c.outputs},
+          {"latent", c.latent},
+          {"encoder_hidden", c.encoder_hidden},
+          {"update_hidden", c.update_hidden},
+          {"message_hidden", c.message_hidden},
+          {"decoder_hidden", c.decoder_hidden},
+          {"layers", c.layers},
+          {"residual", c.residual},
+          {"activation", "relu"}};
+}
+
+NetworkConfig config_from_json(const nlohmann::json& j, const std::string& where) {
+  NetworkConfig c;
+  try {
+    const std::string kind = j.at("kind").get<std::string>();
+    FGN_EXPECTS(kind == "node" || kind == "edge", where, ": config.kind must be 'node' or 'edge', got '", kind, "'");
+    c.kind = kind == "node" ? NetworkConfig::Kind::node : NetworkConfig::Kind::edge;
+    c.inputs = j.at("inputs").get<int>();
+    c.outputs = j.at("outputs").get<int>();
+    c.latent = j.at("latent").get<int>();
+    c.encoder_hidden = j.at("encoder_hidden").get<std::vector<int>>();
+    c.update_hidden = j.at("update_hidden").get<std::vector<int>>();
+    c.message_hidden = j.at("message_hidden").get<std::vector<int>>();
+    c.decoder_hidden = j.at("decoder_hidden").get<std::vector<int>>();
+    c.layers = j.at("layers").get<int>();
+    c.residual = j.at("residual").get<bool>();
+    const std::string act = j.value("activation", std::string("relu"));
+    FGN_EXPECTS(act == "relu", where, ": config.activation '", act, "' is not supported (relu)");
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(detail::concat(where, ": bad network configuration: ", e.what()));
+  }
+  check_config(c, where);
+  return c;
+}
+
+}  // namespace
+
+const char* to_string(NetRole r) {
+  switch (r) {
+    case NetRole::advection: return "advection";
+    case NetRole::collision: return "collision";
+    case NetRole::pressure: return "pressure";
+  }
+  return "?";
+}
+
+NetRole parse_net_role(const std::string& name) {
+  for (NetRole r : all_roles)
+    if (name == to_string(r)) return r;
+  throw Error(detail::concat("unknown network '", name, "' (expected advection, collision or pressure)"));
+}
+
+std::vector<std::string> input_names(NetRole r) {
+  switch (r) {
+    case NetRole::advection: return {"vx", "vy", "vz", "fluid", "gx", "gy", "gz", "log10_nu"};
+    case NetRole::collision: return {"dx", "dy", "dz", "dvx", "dvy", "dvz"};
+    case NetRole::pressure: return {"vx", "vy", "vz", "eta", "fluid"};
+  }
+  return {};
+}
+
+std::vector<std::string> output_names(NetRole r) {
+  switch (r) {
+    case NetRole::advection: return {"ax_visc", "ay_visc", "az_visc"};
+    case NetRole::collision: return {"dvx", "dvy", "dvz"};
+    case NetRole::pressure: return {"p"};
+  }
+  return {};
+}
+
+NetworkConfig default_config(NetRole r) {
+  NetworkConfig c;
+  c.kind = r == NetRole::collision ? NetworkConfig::Kind::edge : NetworkConfig::Kind::node;
+  c.inputs = static_cast<int>(input_names(r).size());
+  c.outputs = static_cast<int>(output_names(r).size());
+  c.layers = r == NetRole::collision ? 1 : 2;
+  return c;
+}
+
+float default_cutoff(NetRole r) {
+  switch (r) {
+    case NetRole::advection: return 1.86f;
+    case NetRole::collision: return 0.92f;
+    case NetRole::pressure: return 1.705f;
+  }
+  return 0.f;
+}
+
+const NetModel& FgnModel::net(NetRole r) const {
+  const std::optional<NetModel>& s = r == NetRole::advection ? advection : r == NetRole::collision ? collision : pressure;
+  FGN_EXPECTS(s.has_value(), "the model has no ", to_string(r), " network");
+  return *s;
+}
+
+bool FgnModel::has(NetRole r) const {
+  return (r == NetRole::advection ? advection : r == NetRole::collision ? collision : pressure).has_value();
+}
+
+std::optional<NetModel>& FgnModel::slot(NetRole r) {
+  return r == NetRole::advection ? advection : r == NetRole::collision ? collision : pressure;
+}
+
+NetModel new_net(NetRole role, const NetworkConfig& config, float cutoff_l0, std::uint64_t seed) {
+  check_config(config, std::string(to_string(role)) + " network");
+  NetModel m;
+  m.role = role;
+  m.config = config;
+  m.cutoff_l0 = cutoff_l0;
+  m.inputs = input_names(role);
+  m.outputs = output_names(role);
+  FGN_EXPECTS(static_cast<int>(m.inputs.size()) == config.inputs && static_cast<int>(m.outputs.size()) == config.outputs,
+              to_string(role), " network: the configuration has ", config.inputs, " inputs and ", config.outputs,
+              " outputs, this build computes ", m.inputs.size(), " and ", m.outputs.size());
+  m.input_mean.assign(m.inputs.size(), 0.f);
+  m.input_std.assign(m.inputs.size(), 1.f);
+  m.output_mean.assign(m.outputs.size(), 0.f);
+  m.output_std.assign(m.outputs.size(), 1.f);
+  m.parameters = initial_parameters(config, seed);
+  return m;
+}
+
+void save_model(const std::string& path, const FgnModel& model, bool overwrite) {
+  h5::File f = h5::create_file(path, overwrite);
+  h5::write_attribute_string(f, "format", format_name);
+  h5::write_attribute_int64(f, "format_version", model_format_version);
+  h5::write_attribute_double(f, "l0", model.l0);
+  h5::write_attribute_double(f, "dt", model.dt);
+  h5::write_attribute_string(f, "created", model.created.empty() ? utc_timestamp() : model.created);
+  h5::write_attribute_string(f, "git_commit", model.git_commit.empty() ? git_commit() : model.git_commit);
+  h5::write_attribute_string(f, "fgn_version", version_string);
+  h5::write_attribute_string(f, "description", model.description);
+  for (NetRole r : all_roles) {
+    const std::optional<NetModel>& s = r == NetRole::advection   ? model.advection
+                                       : r == NetRole::collision ? model.collision
+                                                                 : model.pressure;
+    if (!s) continue;
+    const NetModel& n = *s;
+    const NetworkLayout layout = make_layout(n.config);
+    FGN_EXPECTS(n.parameters.size() == layout.parameter_count, path, ": ", to_string(r), " network has ",
+                n.parameters.size(), " parameters, its configuration needs ", layout.parameter_count);
+    h5::Group g = h5::create_group(f, to_string(r));
+    h5::write_attribute_string(g, "config", config_to_json(n.config).dump());
+    h5::write_attribute_double(g, "cutoff_l0", n.cutoff_l0);
+    h5::write_attribute_string(g, "inputs", nlohmann::json(n.inputs).dump());
+    h5::write_attribute_string(g, "outputs", nlohmann::json(n.outputs).dump());
+    h5::write_attribute_string(g, "training", n.training);
+    h5::write_dataset(g, "input_mean", n.input_mean.data(), n.input_mean.size(), 0);
+    h5::write_dataset(g, "input_std", n.input_std.data(), n.input_std.size(), 0);
+    h5::write_dataset(g, "output_mean", n.output_mean.data(), n.output_mean.size(), 0);
+    h5::write_dataset(g, "output_std", n.output_std.data(), n.output_std.size(), 0);
+    h5::Group w = h5::create_group(g, "weights");
+    for (const auto& sl : layout.slices)
+      h5::write_dataset(w, sl.name, n.parameters.data() + sl.offset, static_cast<hsize_t>(sl.rows),
+                        static_cast<hsize_t>(sl.cols));
+  }
+  h5::check(f.close(), path, "close");
+}
+
+FgnModel load_model(const std::string& path) {
+  h5::File f = h5::open_file(path, H5F_ACC_RDONLY);
+  FGN_EXPECTS(h5::has_attribute(f, "format") && h5::read_attribute_string(f, "format") == format_name, path,
+              ": not an fgn model (root attribute 'format' is not '", format_name, "')");
+  const std::int64_t version = h5::read_attribute_int64(f, "format_version");
+  FGN_EXPECTS(version == model_format_version, path, ": model format_version ", version,
+              " is not supported (this build reads version ", model_format_version, ")");
+  FgnModel m;
+  m.l0 = static_cast<float>(h5::read_attribute_double(f, "l0"));
+  m.dt = static_cast<float>(h5::read_attribute_double(f, "dt"));
+  FGN_EXPECTS(m.l0 > 0 && std::isfinite(m.l0) && m.dt > 0 && std::isfinite(m.dt), path,
+              ": attributes l0 and dt must be positive");
+  m.created = h5::read_attribute_string(f, "created");
+  m.git_commit = h5::read_attribute_string(f, "git_commit");
+  if (h5::has_attribute(f, "description")) m.description = h5::read_attribute_string(f, "description");
+  for (NetRole r : all_roles) {
+    if (!h5::exists(f, to_string(r))) continue;
+    h5::Group g = h5::open_group(f, to_string(r));
+    const std::string where = path + ":/" + to_string(r);
+    NetModel n;
+    n.role = r;
+    try {
+      n.config = config_from_json(nlohmann::json::parse(h5::read_attribute_string(g, "config")), where);
+      n.inputs = nlohmann::json::parse(h5::read_attribute_string(g, "inputs")).get<std::vector<std::string>>();
+      n.outputs = nlohmann::json::parse(h5::read_attribute_string(g, "outputs")).get<std::vector<std::string>>();
+    } catch (const nlohmann::json::exception& e) {
+      throw Error(detail::concat(where, ": unreadable attribute: ", e.what()));
+    }
+    n.cutoff_l0 = static_cast<float>(h5::read_attribute_double(g, "cutoff_l0"));
+    FGN_EXPECTS(n.cutoff_l0 > 0 && n.cutoff_l0 < 10, where, ": cutoff_l0 ", n.cutoff_l0, " is out of range");
+    if (h5::has_attribute(g, "training")) n.training = h5::read_attribute_string(g, "training");
+    FGN_EXPECTS(n.inputs == input_names(r), where, ": the network reads features ", nlohmann::json(n.inputs).dump(),
+                ", this build computes ", nlohmann::json(input_names(r)).dump());
+    FGN_EXPECTS(n.outputs == output_names(r), where, ": the network predicts ", nlohmann::json(n.outputs).dump(),
+                ", this build expects ", nlohmann::json(output_names(r)).dump());
+    FGN_EXPECTS(n.config.inputs == static_cast<int>(n.inputs.size()) && n.config.outputs == static_cast<int>(n.outputs.size()),
+                where, ": the configuration's input/output counts disagree with the feature names");
+    auto read_vec = [&](const char* name, std::size_t expect) {
+      h5::Dataset d = h5::open_dataset(g, name);
+      const hsize_t rows = h5::require<float>(d, 0);
+      FGN_EXPECTS(rows == expect, where, "/", name, ": ", rows, " values, expected ", expect);
+      auto v = h5::read_all<float>(d, 0);
+      for (float x : v) FGN_EXPECTS(std::isfinite(x), where, "/", name, ": holds a non-finite value");
+      return v;
+    };
+    n.input_mean = read_vec("input_mean", n.inputs.size());
+    n.input_std = read_vec("input_std", n.inputs.size());
+    n.output_mean = read_vec("output_mean", n.outputs.size());
+    n.output_std = read_vec("output_std", n.outputs.size());
+    for (float s : n.input_std) FGN_EXPECTS(s > 0, where, "/input_std: values must be positive");
+    for (float s : n.output_std) FGN_EXPECTS(s > 0, where, "/output_std: values must be positive");
+    const NetworkLayout layout = make_layout(n.config);
+    n.parameters.assign(layout.parameter_count, 0.f);
+    h5::Group w = h5::open_group(g, "weights");
+    for (const auto& sl : layout.slices) {
+      FGN_EXPECTS(h5::exists(w, sl.name), where, "/weights: missing ", sl.name);
+      h5::Dataset d = h5::open_dataset(w, sl.name);
+      const hsize_t rows = h5::require<float>(d, static_cast<hsize_t>(sl.cols));
+      FGN_EXPECTS(rows == static_cast<hsize_t>(sl.rows), where, "/weights/", sl.name, ": ", rows, " rows, the configuration needs ",
+                  sl.rows);
+      const auto v = h5::read_all<float>(d, static_cast<hsize_t>(sl.cols));
+      for (float x : v) FGN_EXPECTS(std::isfinite(x), where, "/weights/", sl.name, ": holds a non-finite value");
+      std::copy(v.begin(), v.end(), n.parameters.begin() + static_cast<std::ptrdiff_t>(sl.offset));
+    }
+    m.slot(r) = std::move(n);
+  }
+  return m;
+}
+
+void check_model_for_scene(const FgnModel& model, const std::string& model_path, const Scene& scene) {
+  for (NetRole r : all_roles)
+    FGN_EXPECTS(model.has(r), model_path, ": the model has no ", to_string(r),
+                " network (train it with fgn train --net ", to_string(r), ")");
+  const float rel = std::abs(model.l0 - scene.physics.l0) / model.l0;
+  FGN_EXPECTS(rel < 1e-4f, model_path, ": the model was trained at l0 = ", model.l0, " m, the scene ", scene.source,
+              " has physics.l0 = ", scene.physics.l0, " m (graph radii and features scale with l0; train a model at that",
+              " resolution)");
+}
+
+}  // namespace fgn::nn

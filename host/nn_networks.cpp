@@ -1,0 +1,391 @@
+// Forward and backward passes of the node- and edge-focused networks (nn/networks.hpp), composed of
+// the operations of nn/ops.hpp, so they run on either backend.
+#include "fgn/nn/networks.hpp"
+
+#include <cmath>
+#include <random>
+
+#include "fgn/error.hpp"
+#include "fgn/nn/ops.hpp"
+
+namespace fgn::nn {
+
+namespace {
+
+MlpLayout mlp_layout(int in, const std::vector<int>& hidden, int out, int split, std::size_t& offset,
+                     const std::string& name, std::vector<NetworkLayout::Slice>& slices) {
+  MlpLayout m;
+  m.sizes.push_back(in);
+  for (int h : hidden) m.sizes.push_back(h);
+  m.sizes.push_back(out);
+  m.split = split;
+  for (std::size_t k = 0; k + 1 < m.sizes.size(); ++k) {
+    const int fan_in = m.sizes[k], fan_out = m.sizes[k + 1];
+    m.weight_offset.push_back(offset);
+    slices.push_back({name + "." + std::to_string(k) + ".weight", offset, fan_out, fan_in});
+    offset += static_cast<std::size_t>(fan_in) * fan_out;
+    m.bias_offset.push_back(offset);
+    slices.push_back({name + "." + std::to_string(k) + ".bias", offset, fan_out, 0});
+    offset += static_cast<std::size_t>(fan_out);
+  }
+  return m;
+}
+
+template <class T>
+MatrixView<const T> cview(const Matrix<T>& m) {
+  return m.view();
+}
+template <class T>
+MatrixView<const T> prefix(MatrixView<const T> m, std::uint32_t rows) {
+  return {m.data, rows, m.cols};
+}
+template <class T>
+MatrixView<T> prefix(MatrixView<T> m, std::uint32_t rows) {
+  return {m.data, rows, m.cols};
+}
+
+// The matrices a network's forward keeps, and its backward's scratch, in one NetworkCache.
+// Indices into cache.mats are handed out in a fixed order by a Slots counter, the same in forward
+// and backward, so the cache needs no bookkeeping of its own.
+template <class T>
+struct Slots {
+  NetworkCache<T>& cache;
+  MemorySpace space;
+  std::size_t next = 0;
+  Matrix<T>& get(std::uint32_t rows, std::uint32_t cols) {
+    while (cache.mats.size() <= next) cache.mats.emplace_back(space);
+    Matrix<T>& m = cache.mats[next++];
+    m.resize(rows, cols);
+    return m;
+  }
+};
+
+// One MLP: forward keeps each layer's output (ReLU applied except after the last layer).
+template <class T>
+struct MlpPass {
+  const MlpLayout& layout;
+  const T* params;
+  std::vector<Matrix<T>*> act;  // act[k]: output of layer k
+
+  MatrixView<const T> weight(std::size_t k) const {
+    return {params + layout.weight_offset[k], static_cast<std::uint32_t>(layout.sizes[k + 1]),
+            static_cast<std::uint32_t>(layout.sizes[k])};
+  }
+  const T* bias(std::size_t k) const { return params + layout.bias_offset[k]; }
+  std::size_t layers() const { return layout.sizes.size() - 1; }
+
+  // Input x (layout.split == 0) or the concatenation [a | b].
+  MatrixView<const T> forward(Context& ctx, Slots<T>& slots, MatrixView<const T> a, MatrixView<const T> b) {
+    const std::uint32_t rows = a.rows;
+    act.clear();
+    MatrixView<const T> in = a;
+    for (std::size_t k = 0; k < layers(); ++k) {
+      Matrix<T>& y = slots.get(rows, static_cast<std::uint32_t>(layout.sizes[k + 1]));
+      if (k == 0 && layout.split > 0) {
+        linear2_forward<T>(ctx, a, b, weight(0), bias(0), y.view());
+      } else {
+        linear_forward<T>(ctx, in, weight(k), bias(k), y.view());
+      }
+      if (k + 1 < layers()) relu_forward<T>(ctx, cview(y), y.view());
+      act.push_back(&y);
+      in = cview(y);
+    }
+    return in;
+  }
+
+  // Given d(output), accumulates parameter gradients and writes the input gradient(s) (= ; skipped
+  // when null).
+  void backward(Context& ctx, Slots<T>& slots, MatrixView<const T> a, MatrixView<const T> b,
+                MatrixView<const T> dout, T* grad, MatrixView<T> da, MatrixView<T> db) {
+    const std::uint32_t rows = a.rows;
+    MatrixView<const T> dz = dout;
+    for (std::size_t kk = layers(); kk-- > 0;) {
+      MatrixView<T> dw{grad + layout.weight_offset[kk], static_cast<std::uint32_t>(layout.sizes[kk + 1]),
+                       static_cast<std::uint32_t>(layout.sizes[kk])};
+      T* dbias = grad + layout.bias_offset[kk];
+      if (kk == 0) {
+        if (layout.split > 0) {
+          linear2_backward<T>(ctx, a, b, weight(0), dz, da, db, dw, dbias);
+        } else {
+          linear_backward<T>(ctx, a, weight(0), dz, da, dw, dbias);
+        }
+      } else {
+        Matrix<T>& dprev = slots.get(rows, static_cast<std::uint32_t>(layout.sizes[kk]));
+        linear_backward<T>(ctx, cview(*act[kk - 1]), weight(kk), dz, dprev.view(), dw, dbias);
+        relu_backward<T>(ctx, cview(*act[kk - 1]), cview(dprev), dprev.view());
+        dz = cview(dprev);
+      }
+    }
+  }
+
+  static void copy_into(Context& ctx, MatrixView<const T> src, MatrixView<T> dst) {
+    if (src.size() > 0)
+      detail::copy_bytes(dst.data, ctx.space(), src.data, ctx.space(), src.size() * sizeof(T), ctx.stream());
+  }
+};
+
+template <class T>
+void zero(Context& ctx, MatrixView<T> m) {
+  if (m.size() > 0) detail::fill_bytes(m.data, ctx.space(), 0, m.size() * sizeof(T), ctx.stream());
+}
+
+}  // namespace
+
+NetworkLayout make_layout(const NetworkConfig& c) {
+  NetworkLayout l;
+  std::size_t off = 0;
+  const int L = c.latent;
+  l.encoder = mlp_layout(c.inputs, c.encoder_hidden, L, 0, off, "encoder", l.slices);
+  if (c.kind == NetworkConfig::Kind::node) {
+    for (int k = 0; k < c.layers; ++k)
+      l.update.push_back(mlp_layout(2 * L, c.update_hidden, L, L, off, "update." + std::to_string(k), l.slices));
+  } else {
+    for (int k = 0; k < c.layers; ++k) {
+      l.message.push_back(mlp_layout(2 * L, c.message_hidden, L, L, off, "message." + std::to_string(k), l.slices));
+      if (k + 1 < c.layers)
+        l.update.push_back(mlp_layout(2 * L, c.update_hidden, L, L, off, "update." + std::to_string(k), l.slices));
+    }
+  }
+  l.decoder = mlp_layout(L, c.decoder_hidden, c.outputs, 0, off, "decoder", l.slices);
+  l.parameter_count = off;
+  return l;
+}
+
+void check_config(const NetworkConfig& c, const std::string& where) {
+  FGN_EXPECTS(c.inputs >= 1 && c.inputs <= 256, where, ": inputs must be 1..256, got ", c.inputs);
+  FGN_EXPECTS(c.outputs >= 1 && c.outputs <= 256, where, ": outputs must be 1..256, got ", c.outputs);
+  FGN_EXPECTS(c.latent >= 1 && c.latent <= 256, where, ": latent must be 1..256, got ", c.latent);
+  FGN_EXPECTS(c.layers >= (c.kind == NetworkConfig::Kind::edge ? 1 : 0) && c.layers <= 16, where,
+              ": layers must be ", c.kind == NetworkConfig::Kind::edge ? 1 : 0, "..16, got ", c.layers);
+  for (const auto* h : {&c.encoder_hidden, &c.update_hidden, &c.message_hidden, &c.decoder_hidden})
+    for (int w : *h) FGN_EXPECTS(w >= 1 && w <= 1024, where, ": hidden widths must be 1..1024, got ", w);
+}
+
+std::vector<float> initial_parameters(const NetworkConfig& config, std::uint64_t seed) {
+  const NetworkLayout l = make_layout(config);
+  std::vector<float> p(l.parameter_count);
+  std::mt19937_64 rng(seed);
+  for (std::size_t s = 0; s < l.slices.size(); s += 2) {
+    const auto& w = l.slices[s];
+    const auto& b = l.slices[s + 1];
+    const float bound = 1.0f / std::sqrt(static_cast<float>(w.cols));
+    std::uniform_real_distribution<float> u(-bound, bound);
+    for (std::size_t k = 0; k < static_cast<std::size_t>(w.rows) * w.cols; ++k) p[w.offset + k] = u(rng);
+    for (int k = 0; k < b.rows; ++k) p[b.offset + k] = u(rng);
+  }
+  return p;
+}
+
+template <class T>
+NetworkCache<T>::NetworkCache(MemorySpace space) : wsum(space) {}
+
+template <class T>
+Network<T>::Network(const NetworkConfig& config, MemorySpace space)
+    : config_(config), layout_(make_layout(config)), space_(space) {
+  check_config(config, "network");
+}
+
+template <class T>
+void Network<T>::forward(Context& ctx, const T* params, const GraphBatch<T>& b, Matrix<T>& out,
+                         NetworkCache<T>* cache_ptr) const {
+  FGN_EXPECTS(cache_ptr != nullptr, "Network::forward needs a cache (it holds the activations)");
+  NetworkCache<T>& cache = *cache_ptr;
+  Slots<T> slots{cache, space_};
+  const GraphView& g = b.graph;
+  const auto L = static_cast<std::uint32_t>(config_.latent);
+  const auto outs = static_cast<std::uint32_t>(config_.outputs);
+  FGN_EXPECTS(b.features.cols == static_cast<std::uint32_t>(config_.inputs), "network: ", b.features.cols,
+              " input features, the configuration has ", config_.inputs);
+  if (config_.kind == NetworkConfig::Kind::node) {
+    const std::uint32_t n = g.num_dst;
+    FGN_EXPECTS(b.features.rows == n && g.num_src == n && b.output_rows <= n,
+                "node network: features, graph nodes and output rows disagree");
+    MlpPass<T> enc{layout_.encoder, params, {}};
+    MatrixView<const T> h = enc.forward(ctx, slots, b.features, {});
+    cache.wsum.resize(n);
+    for (int l = 0; l < config_.layers; ++l) {
+      Matrix<T>& m = slots.get(n, L);
+      weighted_mean_forward<T>(ctx, g, b.edge_weight, h, m.view(), cache.wsum.data());
+      MlpPass<T> upd{layout_.update[static_cast<std::size_t>(l)], params, {}};
+      MatrixView<const T> u = upd.forward(ctx, slots, h, cview(m));
+      if (config_.residual) {
+        Matrix<T>& hn = slots.get(n, L);
+        add<T>(ctx, h, u, hn.view());
+        h = cview(hn);
+      } else {
+        h = u;
+      }
+    }
+    MlpPass<T> dec{layout_.decoder, params, {}};
+    const MatrixView<const T> y = dec.forward(ctx, slots, prefix(h, b.output_rows), {});
+    out.resize(b.output_rows, outs);
+    MlpPass<T>::copy_into(ctx, y, out.view());
+    return;
+  }
+  // Edge network.
+  const std::uint32_t n = g.num_dst, E = g.num_edges;
+  FGN_EXPECTS(b.features.rows == E && g.num_src == n, "edge network: edge features and graph disagree");
+  MlpPass<T> enc{layout_.encoder, params, {}};
+  MatrixView<const T> e = enc.forward(ctx, slots, b.features, {});
+  Matrix<T>& h0 = slots.get(n, L);
+  segment_sum_forward<T>(ctx, g, e, h0.view());
+  MatrixView<const T> h = cview(h0);
+  for (int l = 0; l < config_.layers; ++l) {
+    Matrix<T>& hs = slots.get(E, L);
+    gather_src_forward<T>(ctx, g, h, hs.view());
+    MlpPass<T> msg{layout_.message[static_cast<std::size_t>(l)], params, {}};
+    const MatrixView<const T> m = msg.forward(ctx, slots, e, cview(hs));
+    if (l + 1 < config_.layers) {
+      Matrix<T>& msum = slots.get(n, L);
+      segment_sum_forward<T>(ctx, g, m, msum.view());
+      MlpPass<T> upd{layout_.update[static_cast<std::size_t>(l)], params, {}};
+      const MatrixView<const T> u = upd.forward(ctx, slots, h, cview(msum));
+      if (config_.residual) {
+        Matrix<T>& hn = slots.get(n, L);
+        add<T>(ctx, h, u, hn.view());
+        h = cview(hn);
+      } else {
+        h = u;
+      }
+    }
+    if (config_.residual) {
+      Matrix<T>& en = slots.get(E, L);
+      add<T>(ctx, e, m, en.view());
+      e = cview(en);
+    } else {
+      e = m;
+    }
+  }
+  MlpPass<T> dec{layout_.decoder, params, {}};
+  const MatrixView<const T> u = dec.forward(ctx, slots, e, {});
+  out.resize(n, outs);
+  segment_sum_forward<T>(ctx, g, u, out.view());
+}
+
+template <class T>
+void Network<T>::backward(Context& ctx, const T* params, const GraphBatch<T>& b, NetworkCache<T>& cache,
+                          MatrixView<const T> dout, T* grad) const {
+  // The forward's matrices are re-identified by running the same slot sequence; backward's scratch
+  // comes after them.
+  Slots<T> fwd{cache, space_};
+  const GraphView& g = b.graph;
+  const auto L = static_cast<std::uint32_t>(config_.latent);
+  if (config_.kind == NetworkConfig::Kind::node) {
+    const std::uint32_t n = g.num_dst;
+    // Replay the forward's slot order to find the activations.
+    MlpPass<T> enc{layout_.encoder, params, {}};
+    for (std::size_t k = 0; k + 1 < layout_.encoder.sizes.size(); ++k)
+      enc.act.push_back(&fwd.get(n, static_cast<std::uint32_t>(layout_.encoder.sizes[k + 1])));
+    std::vector<MatrixView<const T>> hs{cview(*enc.act.back())};
+    std::vector<Matrix<T>*> ms;
+    std::vector<MlpPass<T>> upds;
+    for (int l = 0; l < config_.layers; ++l) {
+      ms.push_back(&fwd.get(n, L));
+      MlpPass<T> upd{layout_.update[static_cast<std::size_t>(l)], params, {}};
+      for (std::size_t k = 0; k + 1 < upd.layout.sizes.size(); ++k)
+        upd.act.push_back(&fwd.get(n, static_cast<std::uint32_t>(upd.layout.sizes[k + 1])));
+      upds.push_back(upd);
+      hs.push_back(config_.residual ? cview(fwd.get(n, L)) : cview(*upd.act.back()));
+    }
+    MlpPass<T> dec{layout_.decoder, params, {}};
+    for (std::size_t k = 0; k + 1 < layout_.decoder.sizes.size(); ++k)
+      dec.act.push_back(&fwd.get(b.output_rows, static_cast<std::uint32_t>(layout_.decoder.sizes[k + 1])));
+    Slots<T> scratch = fwd;  // continues after the forward's slots
+
+    Matrix<T>* dh = &scratch.get(n, L);
+    zero(ctx, dh->view());
+    dec.backward(ctx, scratch, prefix(hs.back(), b.output_rows), {}, dout, grad, prefix(dh->view(), b.output_rows),
+                 {});
+    for (int l = config_.layers; l-- > 0;) {
+      const MatrixView<const T> h_in = hs[static_cast<std::size_t>(l)];
+      Matrix<T>& dprev = scratch.get(n, L);
+      Matrix<T>& dm = scratch.get(n, L);
+      upds[static_cast<std::size_t>(l)].backward(ctx, scratch, h_in, cview(*ms[static_cast<std::size_t>(l)]),
+                                                 cview(*dh), grad, dprev.view(), dm.view());
+      if (config_.residual) add_inplace<T>(ctx, dprev.view(), cview(*dh));
+      weighted_mean_backward<T>(ctx, g, b.edge_weight, cache.wsum.data(), cview(dm), dprev.view());
+      dh = &dprev;
+    }
+    enc.backward(ctx, scratch, b.features, {}, cview(*dh), grad, {}, {});
+    return;
+  }
+  // Edge network: replay the forward's slots.
+  const std::uint32_t n = g.num_dst, E = g.num_edges;
+  MlpPass<T> enc{layout_.encoder, params, {}};
+  for (std::size_t k = 0; k + 1 < layout_.encoder.sizes.size(); ++k)
+    enc.act.push_back(&fwd.get(E, static_cast<std::uint32_t>(layout_.encoder.sizes[k + 1])));
+  std::vector<MatrixView<const T>> es{cview(*enc.act.back())};
+  std::vector<MatrixView<const T>> hvs{cview(fwd.get(n, L))};
+  struct LayerState {
+    Matrix<T>* hs;
+    MlpPass<T> msg;
+    Matrix<T>* msum = nullptr;
+    MlpPass<T> upd;
+  };
+  std::vector<LayerState> st;
+  for (int l = 0; l < config_.layers; ++l) {
+    Matrix<T>* hsrc = &fwd.get(E, L);
+    MlpPass<T> msg{layout_.message[static_cast<std::size_t>(l)], params, {}};
+    for (std::size_t k = 0; k + 1 < msg.layout.sizes.size(); ++k)
+      msg.act.push_back(&fwd.get(E, static_cast<std::uint32_t>(msg.layout.sizes[k + 1])));
+    Matrix<T>* msum = nullptr;
+    const MlpLayout& ulay = l + 1 < config_.layers ? layout_.update[static_cast<std::size_t>(l)] : layout_.decoder;
+    MlpPass<T> upd{ulay, params, {}};
+    if (l + 1 < config_.layers) {
+      msum = &fwd.get(n, L);
+      for (std::size_t k = 0; k + 1 < upd.layout.sizes.size(); ++k)
+        upd.act.push_back(&fwd.get(n, static_cast<std::uint32_t>(upd.layout.sizes[k + 1])));
+      hvs.push_back(config_.residual ? cview(fwd.get(n, L)) : cview(*upd.act.back()));
+    }
+    es.push_back(config_.residual ? cview(fwd.get(E, L)) : cview(*msg.act.back()));
+    st.push_back({hsrc, msg, msum, upd});
+  }
+  MlpPass<T> dec{layout_.decoder, params, {}};
+  for (std::size_t k = 0; k + 1 < layout_.decoder.sizes.size(); ++k)
+    dec.act.push_back(&fwd.get(E, static_cast<std::uint32_t>(layout_.decoder.sizes[k + 1])));
+  Slots<T> scratch = fwd;
+
+  const auto outs = static_cast<std::uint32_t>(config_.outputs);
+  Matrix<T>& du = scratch.get(E, outs);
+  segment_sum_backward<T>(ctx, g, dout, du.view());
+  Matrix<T>* de = &scratch.get(E, L);
+  dec.backward(ctx, scratch, es.back(), {}, cview(du), grad, de->view(), {});
+  Matrix<T>* dh_next = nullptr;  // gradient of h_{l+1}
+  for (int l = config_.layers; l-- > 0;) {
+    LayerState& s = st[static_cast<std::size_t>(l)];
+    const MatrixView<const T> e_in = es[static_cast<std::size_t>(l)];
+    const MatrixView<const T> h_in = hvs[static_cast<std::size_t>(l)];
+    Matrix<T>& dm = scratch.get(E, L);
+    MlpPass<T>::copy_into(ctx, cview(*de), dm.view());
+    Matrix<T>& dh = scratch.get(n, L);
+    zero(ctx, dh.view());
+    if (dh_next != nullptr) {  // h_{l+1} = h_l (+) Φ([h_l, Σ m_l])
+      Matrix<T>& dmsum = scratch.get(n, L);
+      s.upd.backward(ctx, scratch, h_in, cview(*s.msum), cview(*dh_next), grad, dh.view(), dmsum.view());
+      if (config_.residual) add_inplace<T>(ctx, dh.view(), cview(*dh_next));
+      Matrix<T>& dm_from_sum = scratch.get(E, L);
+      segment_sum_backward<T>(ctx, g, cview(dmsum), dm_from_sum.view());
+      add_inplace<T>(ctx, dm.view(), cview(dm_from_sum));
+    }
+    // m_l = Θ([e_l, h_src]); e_{l+1} = e_l (+) m_l
+    Matrix<T>& de_prev = scratch.get(E, L);
+    Matrix<T>& dhs = scratch.get(E, L);
+    s.msg.backward(ctx, scratch, e_in, cview(*s.hs), cview(dm), grad, de_prev.view(), dhs.view());
+    if (config_.residual) add_inplace<T>(ctx, de_prev.view(), cview(*de));
+    gather_src_backward<T>(ctx, g, cview(dhs), dh.view());
+    de = &de_prev;
+    dh_next = &dh;
+  }
+  // h_0 = Σ e_0 over in-edges
+  Matrix<T>& de_from_h = scratch.get(E, L);
+  segment_sum_backward<T>(ctx, g, cview(*dh_next), de_from_h.view());
+  add_inplace<T>(ctx, de->view(), cview(de_from_h));
+  enc.backward(ctx, scratch, b.features, {}, cview(*de), grad, {}, {});
+}
+
+template struct NetworkCache<float>;
+template struct NetworkCache<double>;
+template class Network<float>;
+template class Network<double>;
+
+}  // namespace fgn::nn

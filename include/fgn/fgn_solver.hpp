@@ -1,0 +1,71 @@
+// The FGN simulator (paper §3.6, DESIGN.md §4): per step, graph 1 at the advection cutoff on xⁿ →
+// advection net → advect (eqs. 18–20) → collision net on graph 1's close pairs at x* (eqs. 21–23) →
+// number density at x** → graph 2 at the pressure cutoff → pressure net (eq. 24) → the MPS pressure
+// gradient and the final update (eqs. 25–26). Runs on either backend; the step keeps all particle
+// data on the device.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "fgn/context.hpp"
+#include "fgn/mps_constants.hpp"
+#include "fgn/nn/model.hpp"
+#include "fgn/particles.hpp"
+#include "fgn/scene.hpp"
+#include "fgn/timer.hpp"
+
+namespace fgn {
+
+struct FgnStepStats {
+  std::int64_t step = 0;
+  std::uint32_t collision_pairs = 0;   // edges of the collision net this step
+  std::uint32_t pressure_nodes = 0;    // particles carrying pressure
+  float max_speed = 0.f;
+  std::size_t fluid = 0, removed = 0;
+};
+
+enum FgnStage : int {
+  fgn_graph1 = 0,
+  fgn_advection,
+  fgn_collision,
+  fgn_density,
+  fgn_graph2,
+  fgn_pressure,
+  fgn_correction,
+  fgn_bookkeeping,
+  fgn_stage_count
+};
+std::vector<std::string> fgn_stage_names();
+
+class FgnSolver {
+ public:
+  // The model must hold all three networks, trained at the scene's l0 (fgn::Error otherwise).
+  FgnSolver(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& model,
+            const std::string& model_path);
+  ~FgnSolver();
+  FgnSolver(const FgnSolver&) = delete;
+  FgnSolver& operator=(const FgnSolver&) = delete;
+
+  // One step; SimulationError (state put back) on NaN or a particle faster than solver.max_speed.
+  void step();
+
+  const ParticleSet& particles() const;
+  std::int64_t steps_taken() const;
+  double time() const;
+  const FgnStepStats& last_stats() const;
+  const LatticeConstants& lattice() const;
+  const Aabb& domain() const;
+
+  void enable_timing(bool on);
+  const StageTimer* timer() const;
+  void reset_timing();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fgn

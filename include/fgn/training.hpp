@@ -1,0 +1,68 @@
+// Supervised training of the three networks on MPS labels (paper §4.1, DESIGN.md §4): each net on its
+// own, MSE on standardised targets (eq. 27), Adam with a step learning-rate schedule, a held-out
+// split evaluated every epoch, checkpoints a killed run resumes from, seeded shuffling.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "fgn/backend.hpp"
+#include "fgn/dataset.hpp"
+#include "fgn/nn/model.hpp"
+
+namespace fgn {
+
+struct TrainSettings {
+  nn::NetRole role = nn::NetRole::advection;
+  nn::NetworkConfig config;       // default: nn::default_config(role)
+  float cutoff_l0 = 0.f;          // default: nn::default_cutoff(role)
+  int epochs = 10;
+  double learning_rate = 1e-3;
+  int lr_step_epochs = 3;         // the rate is multiplied by lr_gamma every this many epochs
+  double lr_gamma = 1.0 / 3.0;
+  double holdout = 0.1;           // the last fraction of every scene's frames is held out
+  std::size_t max_frames = 0;     // training frames per epoch (0: all), a seeded random subset
+  std::size_t stats_frames = 400; // frames the standardisation statistics are taken from
+  std::uint64_t seed = 0;
+  std::string checkpoint;         // written after every epoch (empty: none)
+  bool resume = false;            // continue from `checkpoint`
+  bool quiet = false;
+};
+
+struct EpochReport {
+  int epoch = 0;                  // 1-based
+  double train_loss = 0.0;        // mean of the per-frame losses (standardised units)
+  double holdout_loss = 0.0;
+  double learning_rate = 0.0;
+  double seconds = 0.0;
+  double ms_per_step = 0.0;       // training step: sample build, forward, backward, Adam
+  std::size_t steps = 0;
+};
+
+// All frames of some datasets, in host memory.
+struct TrainingData {
+  struct Scene {
+    DatasetSceneInfo info;
+    HostParticles boundary;
+    std::vector<LabelFrame> frames;
+  };
+  std::vector<Scene> scenes;
+  float l0 = 0.f, dt = 0.f;
+  std::size_t frames() const;
+};
+// Reads every scene of the files (all must share l0 and dt).
+TrainingData load_training_data(const std::vector<std::string>& paths);
+
+// Trains one network; returns it with its standardisation, parameters and a training record.
+// `on_epoch` is called after every epoch (progress, logs).
+nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSettings& settings,
+                           const std::function<void(const EpochReport&)>& on_epoch);
+
+// The loss of a network on frames of a dataset (standardised MSE, as in training), frames
+// [first, last) of every scene given as fractions of its frame count.
+double evaluate_loss(Context& ctx, const TrainingData& data, const nn::NetModel& net, float l0, double first,
+                     double last);
+
+}  // namespace fgn
