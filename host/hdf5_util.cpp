@@ -177,13 +177,24 @@ PropList file_access(const FileAccess& opt) {
   return fapl;
 }
 
-File create_file(const std::string& path, bool overwrite, hid_t fapl) {
+PropList file_creation(const FileCreation& opt) {
+  silence_errors();
+  PropList fcpl(check_id(H5Pcreate(H5P_FILE_CREATE), "HDF5", "cannot create a file creation property list"));
+  if (opt.page_size > 0) {
+    check(H5Pset_file_space_strategy(fcpl, H5F_FSPACE_STRATEGY_PAGE, false, 1), "HDF5",
+          "cannot select paged aggregation");
+    check(H5Pset_file_space_page_size(fcpl, opt.page_size), "HDF5", "cannot set the file space page size");
+  }
+  return fcpl;
+}
+
+File create_file(const std::string& path, bool overwrite, hid_t fapl, hid_t fcpl) {
   silence_errors();
   std::error_code ec;
   if (!overwrite && std::filesystem::exists(path, ec))
     throw Error(path + ": the file already exists; refusing to overwrite it");
   // H5F_ACC_EXCL also guards against a file appearing between the check and the creation.
-  const hid_t f = H5Fcreate(path.c_str(), overwrite ? H5F_ACC_TRUNC : H5F_ACC_EXCL, H5P_DEFAULT, fapl);
+  const hid_t f = H5Fcreate(path.c_str(), overwrite ? H5F_ACC_TRUNC : H5F_ACC_EXCL, fcpl, fapl);
   if (f < 0) fail(path, "cannot create the HDF5 file");
   return File(f);
 }

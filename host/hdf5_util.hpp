@@ -102,8 +102,18 @@ struct FileAccess {
 };
 PropList file_access(const FileAccess& opt);
 
+struct FileCreation {
+  // Paged aggregation with pages of this many bytes (0: HDF5's default allocation). HDF5 then never
+  // lets a metadata block smaller than a page cross a page boundary. With 4096 (the OS page size)
+  // an in-place update of such a block cannot be torn by a kill: Linux copies a write() into the
+  // page cache page by page and stops between pages when the process is killed, so a block that
+  // crossed a boundary could be left half new, half old and fail its checksum.
+  hsize_t page_size = 0;
+};
+PropList file_creation(const FileCreation& opt);
+
 // Creates a new file. Refuses an existing path (fgn::Error saying so) unless `overwrite`.
-File create_file(const std::string& path, bool overwrite, hid_t fapl = H5P_DEFAULT);
+File create_file(const std::string& path, bool overwrite, hid_t fapl = H5P_DEFAULT, hid_t fcpl = H5P_DEFAULT);
 // Opens a file with H5F_ACC_* flags; a missing path and a file that is not HDF5 get their own
 // messages, any other failure HDF5's.
 File open_file(const std::string& path, unsigned flags, hid_t fapl = H5P_DEFAULT);

@@ -166,7 +166,7 @@ bool resolve(Context& ctx, NeighborList& out) {
   }
   // Grown with headroom (Buffer::resize adds 25%), then filled again from the same inputs.
   out.indices_.resize(out.entries_);
-  const float r2 = out.radius_ * out.radius_;
+  [[maybe_unused]] const float r2 = out.radius_ * out.radius_;
   FGN_CUDA_CALL(detail::cuda::fill_neighbors(ctx, out.grids_, out.queries_, static_cast<std::uint32_t>(out.rows_),
                                              out.query_offset_, r2, out.offsets_.data(), out.indices_.data(),
                                              out.total_.data(), out.indices_.capacity()));

@@ -28,7 +28,7 @@ std::uint32_t exclusive_scan(Context& ctx, const std::uint32_t* in, std::uint32_
 }
 
 void sort_pairs(Context& ctx, const std::uint32_t* keys_in, std::uint32_t* keys_out, const std::uint32_t* values_in,
-                std::uint32_t* values_out, std::size_t n, int key_bits) {
+                std::uint32_t* values_out, std::size_t n, [[maybe_unused]] int key_bits) {
   if (n == 0) return;
   if (ctx.is_cuda()) {
     FGN_CUDA_CALL(cuda::sort_pairs_async(ctx, keys_in, keys_out, values_in, values_out, n, key_bits));

@@ -2,20 +2,26 @@
 //
 // Kill safety. The file is created with the newest HDF5 format, every dataset is made up front, and
 // the constructor closes the file again. Each frame is then appended in a session of its own:
-// open in SWMR-write mode, grow and write the /fluid arrays and flush each of them, then grow and
-// write the /frames table (count last) and flush it, close. Why this order and these sessions:
+// open in SWMR-write mode, grow and write the /fluid arrays and flush each of them, flush the file,
+// then grow and write the /frames table (count last) and flush it, close. Why:
 //  - SWMR mode makes HDF5 order its metadata writes (flush dependencies) so that the file is
-//    consistent for a reader at every instant, and H5Dflush puts a dataset's data before its new
-//    extent. A process killed anywhere therefore leaves a file whose /frames entries point at data
-//    that is on disk, and whose data already listed is untouched: uncompressed chunks are written
-//    in place, old elements with their old bytes; compressed frames start on a fresh chunk, so no
-//    written chunk is ever re-encoded.
+//    consistent at every instant between two writes, and H5Dflush puts a dataset's data before its
+//    new extent; the file flush keeps particle data and table entries out of any single write().
+//    A kill between two writes therefore leaves /frames entries that point at data on disk.
+//  - A kill can also stop inside a write(): Linux copies it into the page cache page by page and
+//    gives up between pages. Blocks rewritten in place (chunk index blocks holding older frames'
+//    chunks) would then be left half new and fail their checksum. Paged aggregation with the OS
+//    page size keeps every metadata block smaller than a page within one page, so such a write is
+//    all or nothing. Data already listed is never rewritten with other bytes: uncompressed chunks
+//    are written in place, old elements with their old bytes; compressed frames start on a fresh
+//    chunk, so no written chunk is re-encoded.
 //  - Between frames the file is closed, so its superblock carries no "open for writing" flags. A
 //    run killed while computing (nearly all of its time) leaves a file any HDF5 reader opens,
 //    h5py.File(path, "r") included. Killed inside a frame write, the flags stay set; HDF5 1.10 then
-//    refuses a plain open but a SWMR-read open works, which TrajectoryReader always uses first.
-//  - Entries of /frames not written yet read as fill values (-1 offset and count, INT64_MIN step),
-//    so a reader that sees a grown table before its values recognises the unfinished frame.
+//    refuses a plain open, while a SWMR-read open works, which TrajectoryReader uses.
+//  - Entries of /frames not written yet read as fill values (-1 offset and count, INT64_MIN step,
+//    NaN time), so a reader that sees a grown table before its values recognises the unfinished
+//    frame.
 // File locking is off for the writer: a reader that holds the file open between frames (and the
 // flock() HDF5 takes) must not make the next frame's open fail.
 #include "fgn/trajectory.hpp"
@@ -47,6 +53,8 @@ constexpr std::int64_t unwritten_step = std::numeric_limits<std::int64_t>::min()
 // SWMR-read metadata retries (the sleep doubles from 1 ns): enough to ride over a live writer's
 // in-flight write, few enough (~30 ms in all) that a corrupted file fails at once.
 constexpr unsigned swmr_read_attempts = 24;
+// Page of the file space (paged aggregation): the OS page, see h5::FileCreation.
+constexpr hsize_t os_page_size = 4096;
 
 const char* const path_fluid_position = "/fluid/position";
 const char* const path_fluid_velocity = "/fluid/velocity";
@@ -236,7 +244,8 @@ struct TrajectoryWriter::Impl {
 
 void TrajectoryWriter::Impl::create(const TrajectoryMetadata& md, const HostParticles& boundary) {
   h5::PropList fapl = writer_fapl();
-  h5::File file = h5::create_file(path, options.overwrite, fapl);
+  h5::PropList fcpl = h5::file_creation({os_page_size});
+  h5::File file = h5::create_file(path, options.overwrite, fapl, fcpl);
 
   std::vector<Vec3> bpos;
   std::vector<std::uint8_t> bkind;
@@ -314,6 +323,9 @@ void TrajectoryWriter::Impl::append(std::int64_t step, double time, std::uint64_
   put_rows(path_fluid_pressure, pressure.data());
   put_rows(path_fluid_number_density, number_density.data());
   put_rows(path_fluid_id, id.data());
+  // Everything of the particle data on disk before the table changes: HDF5 may merge adjacent
+  // metadata into one write(), and no write may carry both a new table entry and data it needs.
+  h5::check(H5Fflush(file, H5F_SCOPE_LOCAL), path, "cannot flush frame " + std::to_string(frames.size()));
 
   // The frame table; count last: an entry with its count written is a finished frame.
   const hsize_t k = frames.size();

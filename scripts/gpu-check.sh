@@ -3,11 +3,12 @@
 # and racecheck), the benchmarks, the full-resolution dam-break validation and a paper-size dataset
 # generation. Everything is logged; $OUT (or ./gpu-out) receives summary.txt, logs.tar.gz (all logs
 # and JSON results) and the validation plots. A summary is printed last.
-#   scripts/gpu-check.sh [STAGE...]   stages: test cudatest sanitize bench validate generate (default: test sanitize bench)
+#   scripts/gpu-check.sh [STAGE...]   stages: test cudatest sanitize bench fgnbench train validate generate
+#                                     (default: test sanitize bench fgnbench)
 #   environment: FGN_CUDA_ARCH (default 90)
 set -uo pipefail
 cd "$(dirname "$0")/.."
-stages=${*:-test sanitize bench}
+stages=${*:-test sanitize bench fgnbench}
 out=${OUT:-gpu-out}
 work=${FGN_GPU_WORK:-/tmp/fgn-gpu-check}
 mkdir -p "$out" "$work"
@@ -69,6 +70,23 @@ if has bench; then
     --scenes scenes/dam_collapse_1m.json --json "$work/bench_mps_1m.json"
   grep -E '^\|' "$work/bench.txt" | tee -a "$summary"
   grep -E '^BM_' "$work/bench.txt" | awk '{print $1, $2, $3}' | tee -a "$summary"
+fi
+
+if has fgnbench; then
+  # FGN step time with the paper's architecture (untrained weights: the cost does not depend on them).
+  step bench_fgn 240 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --steps 100 --warmup 10 \
+    --scenes scenes/dam_collapse_4k.json,scenes/dam_collapse_30k.json,scenes/dam_collapse_200k.json,scenes/dam_collapse_1m.json \
+    --json "$work/bench_fgn.json"
+  grep -E '^\| dam|^\| scene' "$work/bench.txt" | tail -5 | tee -a "$summary"
+fi
+
+if has train; then
+  # Training speed: two training scenes x 200 steps, one epoch of each net.
+  step generate_small 200 "$work/train.log" "$fgn" generate scenes/training/case00.json scenes/training/case01.json \
+    --steps 200 --backend cuda --out "$work/small.h5" --overwrite --quiet
+  step train_small 300 "$work/train.log" "$fgn" train --net all --data "$work/small.h5" --epochs 2 --backend cuda \
+    --out "$work/small_model.h5" --overwrite --log "$work/train_log.csv"
+  grep -E 'epoch' "$work/train.log" | tee -a "$summary"
 fi
 
 if has validate; then

@@ -20,3 +20,9 @@ target_compile_definitions(fgn_test_trajectory_writer PRIVATE ${HDF5_DEFINITIONS
 add_dependencies(fgn_tests fgn_test_trajectory_writer)
 target_compile_definitions(fgn_tests PRIVATE
   FGN_TEST_TRAJECTORY_WRITER="$<TARGET_FILE:fgn_test_trajectory_writer>")
+# LD_PRELOAD shim that tears a chosen write of the helper process, as a kill inside write() can.
+add_library(fgn_test_tear_writes MODULE ${CMAKE_CURRENT_SOURCE_DIR}/tools/tear_writes.cpp)
+target_compile_options(fgn_test_tear_writes PRIVATE -Wall -Wextra -Wpedantic -Wshadow)
+target_link_libraries(fgn_test_tear_writes PRIVATE ${CMAKE_DL_LIBS})
+add_dependencies(fgn_tests fgn_test_tear_writes)
+target_compile_definitions(fgn_tests PRIVATE FGN_TEST_TEAR_WRITES="$<TARGET_FILE:fgn_test_tear_writes>")

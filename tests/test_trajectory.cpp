@@ -43,12 +43,14 @@ using test::fixture_metadata;
 using test::frames_identical;
 
 const char* const writer_tool = FGN_TEST_TRAJECTORY_WRITER;
+const char* const tear_writes_shim = FGN_TEST_TEAR_WRITES;
 
 // --- a child process whose stdout we read line by line ------------------------------------------
 
 class Child {
  public:
-  explicit Child(const std::vector<std::string>& argv) {
+  // `env` ("NAME=value") is added to this process's environment.
+  explicit Child(const std::vector<std::string>& argv, const std::vector<std::string>& env = {}) {
     int fds[2];
     if (pipe(fds) != 0) throw std::runtime_error("pipe failed");
     posix_spawn_file_actions_t actions;
@@ -59,7 +61,11 @@ class Child {
     std::vector<char*> args;
     for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
     args.push_back(nullptr);
-    const int rc = posix_spawn(&pid_, argv[0].c_str(), &actions, nullptr, args.data(), environ);
+    std::vector<char*> envp;
+    for (char** e = environ; *e; ++e) envp.push_back(*e);
+    for (const auto& e : env) envp.push_back(const_cast<char*>(e.c_str()));
+    envp.push_back(nullptr);
+    const int rc = posix_spawn(&pid_, argv[0].c_str(), &actions, nullptr, args.data(), envp.data());
     posix_spawn_file_actions_destroy(&actions);
     close(fds[1]);
     fd_ = fds[0];
@@ -614,6 +620,73 @@ TEST_F(Trajectory, KilledWriterLeavesEveryFinishedFrameReadable) {
   RecordProperty("kills_between_frames", between);
   EXPECT_GT(inside, 0) << "no kill landed inside a frame write in " << runs << " runs";
   EXPECT_GT(between, 0) << "no kill landed between frames in " << runs << " runs";
+}
+
+// Checks the file a writer left after reporting `reported` finished frames: every one of them
+// reads back exactly, and at most the one in flight besides is there.
+void expect_finished_frames(const std::string& path, int reported) {
+  if (reported == 0) {
+    // Killed while creating the file: any outcome but a crash or a wrong frame is fine.
+    try {
+      TrajectoryReader r(path);
+      for (std::size_t k = 0; k < r.num_frames(); ++k)
+        EXPECT_TRUE(frames_identical(r.read_frame(k), fixture_frame(k))) << "frame " << k;
+    } catch (const Error&) {
+    }
+    return;
+  }
+  TrajectoryReader r(path);
+  EXPECT_GE(r.num_frames(), static_cast<std::size_t>(reported));
+  EXPECT_LE(r.num_frames(), static_cast<std::size_t>(reported) + 1);
+  for (std::size_t k = 0; k < r.num_frames(); ++k)
+    EXPECT_TRUE(frames_identical(r.read_frame(k), fixture_frame(k))) << "frame " << k;
+}
+
+// A kill can also land inside a write() and leave it half done (Linux stops between pages). The
+// helper runs under a shim that tears its N-th write at the first page boundary and kills it, for
+// every write of a short run that crosses a page boundary, and for a sample of the others (which
+// the shim kills before they write anything). Tiny chunks make the chunk index grow quickly, as a
+// long run's would: HDF5 rewrites its blocks in place, and a torn block loses older frames' chunks
+// unless, as the writer arranges (paged aggregation), no such block crosses a page boundary.
+TEST_F(Trajectory, TornWritesLeaveEveryFinishedFrameReadable) {
+  for (bool compress : {false, true}) {
+    SCOPED_TRACE(compress ? "compressed" : "uncompressed");
+    std::vector<std::string> args{writer_tool, "write", "", "12", "--chunk", "2"};
+    if (compress) args.push_back("--compress");
+    const std::string preload = std::string("LD_PRELOAD=") + tear_writes_shim;
+    const std::string log = file(compress ? "writes_c.log" : "writes.log");
+    args[2] = file(compress ? "logged_c.h5" : "logged.h5");
+    {
+      Child logged(args, {preload, "FGN_TEAR_LOG=" + log});
+      ASSERT_EQ(logged.wait(), 0);
+    }
+    std::vector<long> targets;
+    {
+      std::ifstream in(log);
+      long index = 0, bytes = 0;
+      long long offset = 0;
+      while (in >> index >> offset >> bytes)
+        if (offset % 4096 + bytes > 4096 || index % 97 == 0) targets.push_back(index);
+    }
+    ASSERT_GT(targets.size(), 40u);
+    for (long target : targets) {
+      SCOPED_TRACE("write " + std::to_string(target));
+      const std::string path = file("torn.h5");
+      fs::remove(path);
+      fs::remove(trajectory_xdmf_path(path));
+      args[2] = path;
+      Child child(args, {preload, "FGN_TEAR_AT=" + std::to_string(target)});
+      int reported = 0;
+      std::string line;
+      while (child.read_line(line, std::chrono::seconds(60))) ++reported;
+      EXPECT_NE(child.wait(), 0) << "the shim did not kill the writer";
+      expect_finished_frames(path, reported);
+      if (HasFailure()) {
+        fs::copy_file(path, file("torn_failed_" + std::to_string(target) + ".h5"));
+        return;
+      }
+    }
+  }
 }
 
 TEST_F(Trajectory, HelperFinishesCleanly) {

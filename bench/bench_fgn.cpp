@@ -1,0 +1,149 @@
+// FGN time per step on the dam-collapse scenes, with the per-stage breakdown (paper Table 5: graph
+// building against each network). The networks' cost does not depend on their weights, so without
+// --model a model with the paper's architecture and freshly initialised weights is used (its outputs
+// scaled down so the flow stays physical for the run).
+//   fgn_bench_fgn [--backend cuda|cpu] [--model M.h5] [--scenes a.json,b.json] [--steps N] [--warmup N] [--json out.json]
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "fgn/backend.hpp"
+#include "fgn/context.hpp"
+#include "fgn/detail/runtime.hpp"
+#include "fgn/fgn_solver.hpp"
+#include "fgn/nn/model.hpp"
+#include "fgn/scene.hpp"
+
+namespace {
+
+std::vector<std::string> split(const std::string& s) {
+  std::vector<std::string> out;
+  std::size_t start = 0;
+  while (start <= s.size()) {
+    const std::size_t comma = s.find(',', start);
+    out.push_back(s.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return out;
+}
+
+fgn::nn::FgnModel untrained_model(float l0, float dt) {
+  fgn::nn::FgnModel m;
+  m.l0 = l0;
+  m.dt = dt;
+  std::uint64_t seed = 1;
+  for (fgn::nn::NetRole r : {fgn::nn::NetRole::advection, fgn::nn::NetRole::collision, fgn::nn::NetRole::pressure}) {
+    fgn::nn::NetModel net = fgn::nn::new_net(r, fgn::nn::default_config(r), fgn::nn::default_cutoff(r), seed++);
+    for (float& s : net.output_std) s = r == fgn::nn::NetRole::pressure ? 100.f : 1e-3f;
+    m.slot(r) = net;
+  }
+  return m;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string backend_name = "auto", json_path, model_path;
+  std::string scenes_arg = std::string(FGN_SOURCE_DIR) + "/scenes/dam_collapse_4k.json," + FGN_SOURCE_DIR +
+                           "/scenes/dam_collapse_30k.json";
+  int steps = 100, warmup = 10;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "missing value after %s\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--backend") backend_name = next();
+    else if (a == "--scenes") scenes_arg = next();
+    else if (a == "--model") model_path = next();
+    else if (a == "--steps") steps = std::stoi(next());
+    else if (a == "--warmup") warmup = std::stoi(next());
+    else if (a == "--json") json_path = next();
+    else {
+      std::fprintf(stderr, "usage: %s [--backend auto|cpu|cuda] [--model M.h5] [--scenes a.json,b.json] [--steps N] [--warmup N] [--json out.json]\n", argv[0]);
+      return 2;
+    }
+  }
+#if defined(FGN_BUILD_TYPE_NAME)
+  if (std::strcmp(FGN_BUILD_TYPE_NAME, "Release") != 0 && std::strcmp(FGN_BUILD_TYPE_NAME, "RelWithDebInfo") != 0) {
+    std::fprintf(stderr, "refusing to benchmark a %s build\n", FGN_BUILD_TYPE_NAME);
+    return 2;
+  }
+#endif
+  const fgn::Backend backend = fgn::resolve_backend(backend_name);
+  std::printf("device: %s\n", fgn::device_description(backend).c_str());
+  const auto names = fgn::fgn_stage_names();
+  std::ofstream json;
+  if (!json_path.empty()) json.open(json_path);
+  if (json) json << "{\"device\": \"" << fgn::device_description(backend) << "\", \"rows\": [\n";
+  std::printf("\n| scene | fluid / all | backend | ms/step (median) | close pairs | pressure nodes |");
+  for (const auto& n : names) std::printf(" %s |", n.c_str());
+  std::printf(" GPU MiB |\n|---|---|---|---|---|---|");
+  for (std::size_t k = 0; k < names.size(); ++k) std::printf("---|");
+  std::printf("---|\n");
+  bool first_row = true;
+  for (const std::string& path : split(scenes_arg)) {
+    const fgn::Scene scene = fgn::load_scene(path);
+    const fgn::HostParticles initial = fgn::build_particles(scene);
+    const fgn::nn::FgnModel model =
+        model_path.empty() ? untrained_model(scene.physics.l0, scene.physics.dt) : fgn::nn::load_model(model_path);
+    double median_ms = 0, pairs = 0, nodes = 0, mib = 0;
+    std::vector<double> stage;
+    for (int pass = 0; pass < 2; ++pass) {
+      fgn::Context ctx(backend);
+      std::size_t free0 = 0, total = 0;
+      if (ctx.is_cuda()) fgn::detail::cuda::memory_info(free0, total);
+      fgn::FgnSolver solver(ctx, scene, initial, model, model_path.empty() ? "(untrained)" : model_path);
+      solver.enable_timing(pass == 1);
+      std::vector<double> ms;
+      for (int s = 0; s < warmup + steps; ++s) {
+        const auto t0 = std::chrono::steady_clock::now();
+        solver.step();
+        const auto t1 = std::chrono::steady_clock::now();
+        if (s + 1 == warmup) solver.reset_timing();
+        if (s >= warmup && pass == 0) {
+          ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+          pairs += solver.last_stats().collision_pairs;
+          nodes += solver.last_stats().pressure_nodes;
+        }
+      }
+      if (pass == 0) {
+        std::sort(ms.begin(), ms.end());
+        median_ms = ms[ms.size() / 2];
+        pairs /= steps;
+        nodes /= steps;
+        if (ctx.is_cuda()) {
+          std::size_t free1 = 0;
+          fgn::detail::cuda::memory_info(free1, total);
+          mib = static_cast<double>(free0 - free1) / (1024.0 * 1024.0);
+        }
+      } else {
+        const fgn::StageTimer* t = solver.timer();
+        for (int k = 0; k < t->num_stages(); ++k) stage.push_back(t->total_ms(k) / static_cast<double>(t->steps()));
+      }
+    }
+    std::printf("| %s | %zu / %zu | %s | %.3f | %.0f | %.0f |", scene.name.c_str(), initial.counts().fluid,
+                initial.size(), fgn::to_string(backend), median_ms, pairs, nodes);
+    for (double s : stage) std::printf(" %.3f |", s);
+    std::printf(" %.0f |\n", mib);
+    std::fflush(stdout);
+    if (json) {
+      json << (first_row ? "" : ",\n") << "  {\"scene\": \"" << scene.name << "\", \"fluid\": " << initial.counts().fluid
+           << ", \"total\": " << initial.size() << ", \"median_ms\": " << median_ms << ", \"close_pairs\": " << pairs
+           << ", \"pressure_nodes\": " << nodes << ", \"gpu_mib\": " << mib << ", \"stages_ms\": {";
+      for (std::size_t k = 0; k < stage.size(); ++k) json << (k ? ", " : "") << "\"" << names[k] << "\": " << stage[k];
+      json << "}}";
+    }
+    first_row = false;
+  }
+  if (json) json << "\n]}\n";
+  return 0;
+}
