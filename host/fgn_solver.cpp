@@ -11,6 +11,7 @@
 #include "fgn/detail/mps_ops.hpp"
 #include "fgn/detail/parallel.hpp"
 #include "fgn/error.hpp"
+#include "/tmp/prof.hpp"
 #include "fgn/fgn_graphs.hpp"
 #include "fgn/neighbor_search.hpp"
 #include "fgn/nn/networks.hpp"
@@ -141,7 +142,7 @@ struct FgnSolver::Impl {
                                                  log_nu, adv.in, adv.features.data()});
     adv.run(ctx, graph1, nf);
     detail::parallel_for(ctx, nf,
-                         detail::fgn_step::AdvectOp{adv.out.data(), adv.outs, scene.physics.gravity, dt, nb, x, v,
+                         detail::fgn_step::AdvectOp{adv.out.data(), adv.outs, scene.physics.gravity, scene.physics.viscosity, dt, nb, x, v,
                                                     accel.data()});
     mark(fgn_advection);
 
@@ -162,14 +163,18 @@ struct FgnSolver::Impl {
     // Number density at x** (the MPS formula, at re_n) and the particles carrying pressure.
     const std::uint32_t n_solve = n - nd;
     const Span<const Vec3> solver_x(x + nd, n_solve);
+    ProfT pt("d");
     fluid_grid.bin_async(ctx, Span<const Vec3>(x + nb, nf), nb);
+    pt.lap("nd.bin");
     find_neighbors(ctx, {solver_x, nd}, c.re_n, {&boundary_grid, &fluid_grid}, list_n);
+    pt.lap("nd.find");
     const detail::mps::NeighborRows rows{list_n.offsets().data(), list_n.indices().data()};
     divergence.resize(n_solve);
     carry.resize(n_solve);
     detail::parallel_for(ctx, n_solve,
                          detail::mps::DensityDivergenceOp{c, x, v, rows, nd, ps.number_density.data(),
                                                           divergence.data(), carry.data()});
+    pt.lap("nd.op");
     mark(fgn_density);
 
     // Graph 2 and the pressure net (eq. 24).

@@ -40,21 +40,25 @@ void LabelRecorder::on_collision(std::int64_t step, const ParticleSet& s, Span<c
   copy_out(dv, s.space(), frame_.dv);
 }
 
-void LabelRecorder::on_pressure(std::int64_t step, const ParticleSet& s) {
+void LabelRecorder::on_pressure(std::int64_t step, const ParticleSet& s, Span<const double> solution) {
   if (!wanted(step)) return;
   const std::size_t first = s.fluid_begin(), n = s.fluid_count();
-  copy_out(s.number_density, first, n, frame_.n_star);
-  copy_out(s.pressure, first, n, frame_.p);
-  // Walls below the free surface are the pressure net's other nodes.
-  std::vector<float> wn, wp;
   const std::size_t w0 = s.dummy_count(), nw = s.counts().wall;
+  FGN_EXPECTS(solution.size() == s.size() - w0, "label recorder: ", solution.size(), " pressure rows for ",
+              s.size() - w0, " solver particles");
+  std::vector<double> sol;
+  copy_out(solution, s.space(), sol);
+  copy_out(s.number_density, first, n, frame_.n_star);
+  frame_.p.resize(n);
+  for (std::size_t i = 0; i < n; ++i) frame_.p[i] = static_cast<float>(sol[first - w0 + i]);
+  // Walls below the free surface are the pressure net's other nodes.
+  std::vector<float> wn;
   copy_out(s.number_density, w0, nw, wn);
-  copy_out(s.pressure, w0, nw, wp);
   for (std::size_t k = 0; k < nw; ++k) {
     if (wn[k] < threshold_) continue;
     frame_.wall_index.push_back(static_cast<std::uint32_t>(w0 + k));
     frame_.wall_n_star.push_back(wn[k]);
-    frame_.wall_p.push_back(wp[k]);
+    frame_.wall_p.push_back(static_cast<float>(sol[k]));
   }
   sink_(frame_);
   ++frames_;

@@ -216,7 +216,7 @@ struct MpsSolver::Impl {
     detail::parallel_for(ctx, n_solve,
                          detail::mps::ScatterPressureOp{solution.data(), unknown.data(), first_solve,
                                                         ps.pressure.data()});
-    if (observer) observer->on_pressure(steps, ps);
+    if (observer) observer->on_pressure(steps, ps, Span<const double>(solution.data(), n_solve));
     detail::parallel_for(ctx, n_fluid,
                          detail::mps::PressureGradientOp{c, x, ps.pressure.data(), star, first_fluid, fluid_row0,
                                                          accel.data()});

@@ -1,9 +1,10 @@
 // Model files (docs/model_format.md).
 #include "fgn/nn/model.hpp"
 
-#include <nlohmann/json.hpp>
-
 #include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
 
 #include "fgn/build_info.hpp"
 #include "fgn/config.hpp"
@@ -83,7 +84,7 @@ std::vector<std::string> input_names(NetRole r) {
 
 std::vector<std::string> output_names(NetRole r) {
   switch (r) {
-    case NetRole::advection: return {"ax_visc", "ay_visc", "az_visc"};
+    case NetRole::advection: return {"lap_ux", "lap_uy", "lap_uz"};
     case NetRole::collision: return {"dvx", "dvy", "dvz"};
     case NetRole::pressure: return {"p"};
   }
@@ -141,8 +142,9 @@ NetModel new_net(NetRole role, const NetworkConfig& config, float cutoff_l0, std
   return m;
 }
 
-void save_model(const std::string& path, const FgnModel& model, bool overwrite) {
-  h5::File f = h5::create_file(path, overwrite);
+namespace {
+void write_model_file(const std::string& path, const FgnModel& model) {
+  h5::File f = h5::create_file(path, true);
   h5::write_attribute_string(f, "format", format_name);
   h5::write_attribute_int64(f, "format_version", model_format_version);
   h5::write_attribute_double(f, "l0", model.l0);
@@ -177,6 +179,17 @@ void save_model(const std::string& path, const FgnModel& model, bool overwrite) 
   }
   h5::check(f.close(), path, "close");
 }
+}  // namespace
+
+void save_model(const std::string& path, const FgnModel& model, bool overwrite) {
+  if (!overwrite) FGN_EXPECTS(!std::ifstream(path).good(), path, " exists (refusing to overwrite it)");
+  // Written whole under a temporary name, then renamed: a reader (or a killed run) never sees a
+  // half-written model.
+  const std::string tmp = path + ".tmp";
+  write_model_file(tmp, model);
+  FGN_EXPECTS(std::rename(tmp.c_str(), path.c_str()) == 0, "cannot move ", tmp, " to ", path);
+}
+
 
 FgnModel load_model(const std::string& path) {
   h5::File f = h5::open_file(path, H5F_ACC_RDONLY);

@@ -15,6 +15,7 @@
 #include "fgn/detail/fgn_feature_ops.hpp"
 #include "fgn/detail/parallel.hpp"
 #include "fgn/error.hpp"
+#include "fgn/evaluation.hpp"
 #include "fgn/fgn_graphs.hpp"
 #include "fgn/nn/ops.hpp"
 #include "hdf5_util.hpp"
@@ -62,6 +63,13 @@ TrainingData load_training_data(const std::vector<std::string>& paths) {
 }
 
 namespace {
+
+// The advection net learns ∇²u = (a_adv − g)/ν (a_adv = g + ν∇²u, eq. 19): the same function for
+// every viscosity. Inviscid scenes have no viscous label (scale 0).
+float inverse_viscosity(const TrainingData::Scene& scene) {
+  const float nu = scene.info.physics.viscosity;
+  return nu > 0.f ? 1.f / nu : 0.f;
+}
 
 // One training sample on the context's backend: the graph, the network inputs and the targets.
 struct Sample {
@@ -127,7 +135,8 @@ class SampleBuilder {
       s.output_rows = gr.num_centres;
       s.target.resize(gr.num_centres, 3);
       detail::parallel_for(ctx_, gr.num_centres,
-                           ft::Vec3TargetOp{gr.node_particle.data(), field_.data(), g, nb, out, s.target.data()});
+                           ft::Vec3TargetOp{gr.node_particle.data(), field_.data(), g, inverse_viscosity(scene), nb, out,
+                                            s.target.data()});
       std::swap(s.graph, graph1_);
     } else if (role_ == NetRole::collision) {
       // Close pairs at x*, velocities v*.
@@ -147,7 +156,7 @@ class SampleBuilder {
       s.target.resize(gr.num_nodes, 3);
       s.target.fill_zero(ctx_.stream());
       detail::parallel_for(ctx_, gr.num_centres,
-                           ft::Vec3TargetOp{gr.node_particle.data(), field_.data(), Vec3{}, nb, out, s.target.data()});
+                           ft::Vec3TargetOp{gr.node_particle.data(), field_.data(), Vec3{}, 1.f, nb, out, s.target.data()});
       s.mask.resize(gr.num_nodes);
       s.mask.fill_zero(ctx_.stream());
       detail::parallel_for(ctx_, gr.num_centres, ft::HasEdgesOp{gr.offsets.data(), s.mask.data()});
@@ -454,6 +463,94 @@ double evaluate_loss(Context& ctx, const TrainingData& data, const nn::NetModel&
   double sum = 0;
   for (const auto& [k, f] : frames) sum += tr.step(k, f, false, 0.f, 1);
   return frames.empty() ? 0.0 : sum / static_cast<double>(frames.size());
+}
+
+}  // namespace fgn
+
+namespace fgn {
+
+std::vector<NetFrameError> evaluate_network(Context& ctx, const TrainingData& data, const nn::NetModel& net, float l0,
+                                            double first, double last, std::size_t max_per_scene) {
+  FGN_EXPECTS(std::abs(l0 - data.l0) <= 1e-6f * l0, "the model was trained at l0 = ", l0, ", the data has ", data.l0);
+  nn::NetModel copy = net;
+  Trainer tr(ctx, data, copy);
+  auto frames = frame_range(data, first, last);
+  if (max_per_scene > 0) {
+    std::vector<std::pair<std::size_t, std::size_t>> kept;
+    for (std::size_t k = 0; k < data.scenes.size(); ++k) {
+      std::vector<std::pair<std::size_t, std::size_t>> mine;
+      for (const auto& kf : frames)
+        if (kf.first == k) mine.push_back(kf);
+      const std::size_t every = std::max<std::size_t>(1, (mine.size() + max_per_scene - 1) / max_per_scene);
+      for (std::size_t i = 0; i < mine.size(); i += every) kept.push_back(mine[i]);
+    }
+    frames = std::move(kept);
+  }
+  const ft::Standardizer& outs = tr.outs;
+  const std::size_t cols = net.outputs.size();
+  std::vector<NetFrameError> result;
+  for (const auto& [k, f] : frames) {
+    NetFrameError e;
+    e.scene = k;
+    e.frame = f;
+    e.loss = tr.step(k, f, false, 0.f, 1);
+    const auto pred = tr.out.buffer().to_host(), targ = tr.sample.target.buffer().to_host();
+    const auto mask = tr.sample.masked ? tr.sample.mask.to_host() : std::vector<std::uint8_t>{};
+    const auto node_particle = tr.sample.graph.node_particle.to_host();
+    const TrainingData::Scene& scene = data.scenes[k];
+    const Vec3 g = scene.info.physics.gravity;
+    const bool adv = net.role == NetRole::advection;
+    const bool prs = net.role == NetRole::pressure;
+    std::vector<float> p_hat;  // pressure: per particle (the solution; the simulator clamps it at 0)
+    if (prs) p_hat.assign(scene.boundary.size() + scene.frames[f].fluid(), 0.f);
+    double nmae = 0, l1 = 0, l1_ref = 0, sq = 0;
+    std::size_t n_nmae = 0;
+    for (std::size_t r = 0; r < tr.sample.output_rows; ++r) {
+      if (tr.sample.masked && !mask[r]) continue;
+      Vec3 yh{}, y{};
+      float* ph = &yh.x;
+      float* pt = &y.x;
+      for (std::size_t c = 0; c < cols; ++c) {
+        ph[c] = outs.inverse(static_cast<int>(c), pred[r * cols + c]);
+        pt[c] = outs.inverse(static_cast<int>(c), targ[r * cols + c]);
+      }
+      if (prs) p_hat[node_particle[r]] = yh.x;
+      // The advection net predicts ∇²u: its acceleration is u̇ = g + ν∇²u.
+      const double nu = adv ? static_cast<double>(scene.info.physics.viscosity) : 1.0;
+      const double err = nu * norm(yh - y);
+      l1 += err;
+      l1_ref += nu * norm(y);
+      sq += err * err;
+      const double ref = adv ? norm(g + static_cast<float>(nu) * y) : norm(y);
+      if (ref > 0) {
+        nmae += err / ref;
+        ++n_nmae;
+      }
+      ++e.rows;
+    }
+    e.nmae = n_nmae ? nmae / static_cast<double>(n_nmae) : 0.0;
+    e.relative_l1 = l1_ref > 0 ? l1 / l1_ref : 0.0;
+    e.rmse = e.rows ? std::sqrt(sq / static_cast<double>(e.rows)) : 0.0;
+    if (prs) {
+      // The frame's state after the collision (x**, u**), boundary first, and the MPS labels.
+      const LabelFrame& fr = scene.frames[f];
+      const IntermediateStates st = intermediate_states(fr, scene.info.physics.dt);
+      HostParticles all = scene.boundary;
+      std::vector<float> p_label(all.size() + fr.fluid(), 0.f);
+      for (std::size_t w = 0; w < fr.wall_index.size(); ++w) p_label[fr.wall_index[w]] = fr.wall_p[w];
+      for (std::size_t i = 0; i < fr.fluid(); ++i) {
+        all.push_back(st.x_2star[i], st.v_2star[i], ParticleKind::fluid);
+        p_label[scene.boundary.size() + i] = fr.p[i];
+      }
+      Scene sc;
+      sc.physics = scene.info.physics;
+      sc.solver.mps = scene.info.mps;
+      e.tolerance = pressure_equation_residual(sc, scene.info.lattice, all, Span<const float>(p_hat.data(), p_hat.size())).relative();
+      e.label_tolerance = pressure_equation_residual(sc, scene.info.lattice, all, Span<const float>(p_label.data(), p_label.size())).relative();
+    }
+    result.push_back(e);
+  }
+  return result;
 }
 
 }  // namespace fgn

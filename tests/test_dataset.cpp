@@ -80,15 +80,18 @@ TEST(Dataset, LabelsRoundTripAndDeriveTheIntermediateStates) {
     EXPECT_EQ(f.wall_index, written[k].wall_index);
     EXPECT_EQ(f.wall_p, written[k].wall_p);
   }
-  // Labels are physical: gravity dominates a_adv, pressures are non-negative and some are positive.
+  // Labels are physical: gravity dominates a_adv; the pressure (the solution before the clamp at 0)
+  // is mostly positive, hydrostatic in size.
   const LabelFrame f = reader.read_frame(0, 11);
   double pmax = 0;
+  std::size_t negative = 0;
   for (std::size_t i = 0; i < f.fluid(); ++i) {
     EXPECT_NEAR(f.a_adv[i].z, -9.8065f, 1e-3f);
-    EXPECT_GE(f.p[i], 0.f);
+    negative += f.p[i] < 0.f;
     pmax = std::max(pmax, static_cast<double>(f.p[i]));
   }
   EXPECT_GT(pmax, 100.0);
+  EXPECT_LT(negative, f.fluid() / 4);
   EXPECT_THROW(reader.read_frame(0, 12), Error);
   EXPECT_THROW(reader.scene(1), Error);
 }

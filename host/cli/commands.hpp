@@ -12,5 +12,6 @@ void add_generate_command(CLI::App& app);
 void add_validate_command(CLI::App& app);
 void add_render_command(CLI::App& app);
 void add_train_command(CLI::App& app);
+void add_eval_command(CLI::App& app);
 
 }  // namespace fgn::cli

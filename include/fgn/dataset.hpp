@@ -2,8 +2,9 @@
 // networks, one HDF5 file holding several scenes. The layout is documented in docs/dataset_format.md.
 //
 // A frame stores, per fluid particle, the state at the start of the step (xⁿ, vⁿ), the advection
-// label a_adv, the collision label Δv, and the number density n* and pressure p after the collision;
-// per pressure-carrying wall particle (n* ≥ β n0), n* and p. The other intermediate states follow
+// label a_adv, the collision label Δv, and the number density n* and pressure p after the collision
+// (p: the pressure equation's solution before the clamp at 0); per pressure-carrying wall particle
+// (n* ≥ β n0), n* and p. The other intermediate states follow
 // exactly from these by the solver's own update formulas:
 //   v* = vⁿ + dt a_adv,  x* = xⁿ + dt v*,  v** = v* + Δv,  x** = x* + dt Δv.
 // Wall and dummy particles do not move: they are stored once per scene.
@@ -22,7 +23,7 @@
 
 namespace fgn {
 
-inline constexpr std::int64_t dataset_format_version = 1;
+inline constexpr std::int64_t dataset_format_version = 2;
 
 struct DatasetSceneInfo {
   std::string name;

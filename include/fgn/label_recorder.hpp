@@ -18,7 +18,7 @@ class LabelRecorder : public MpsObserver {
 
   void on_advection(std::int64_t step, const ParticleSet& state, Span<const Vec3> a_adv) override;
   void on_collision(std::int64_t step, const ParticleSet& state, Span<const Vec3> dv) override;
-  void on_pressure(std::int64_t step, const ParticleSet& state) override;
+  void on_pressure(std::int64_t step, const ParticleSet& state, Span<const double> solution) override;
 
   std::int64_t frames_recorded() const { return frames_; }
 

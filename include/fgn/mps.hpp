@@ -53,9 +53,10 @@ class MpsObserver {
   virtual void on_advection(std::int64_t step, const ParticleSet& state, Span<const Vec3> a_adv) = 0;
   // State x*, v* (after advection); Δv per fluid particle (label of the collision net).
   virtual void on_collision(std::int64_t step, const ParticleSet& state, Span<const Vec3> dv) = 0;
-  // State x**, v** (after collision), number density n* and pressure p of every particle (label of
-  // the pressure net).
-  virtual void on_pressure(std::int64_t step, const ParticleSet& state) = 0;
+  // State x**, v** (after collision), number density n* and pressure p = max(solution, 0) of every
+  // particle; `solution`: the pressure equation's solution before that clamp, per solver row
+  // (particle nd + r; 0 above the free surface), the label of the pressure net.
+  virtual void on_pressure(std::int64_t step, const ParticleSet& state, Span<const double> solution) = 0;
 };
 
 class MpsSolver {

@@ -65,4 +65,26 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
 double evaluate_loss(Context& ctx, const TrainingData& data, const nn::NetModel& net, float l0, double first,
                      double last);
 
+// The errors of a network on one frame, in physical units (paper Table 2, DESIGN.md §6).
+struct NetFrameError {
+  std::size_t scene = 0, frame = 0;
+  double loss = 0;         // standardised MSE, as in training
+  // Normalised MAE (eq. 31), mean over the output rows of |ŷ_i − y_i| / |y_i| (vector norms; rows with
+  // y_i = 0 are skipped): advection of u̇ = g + ν∇²u, collision of Δv over particles with close pairs,
+  // pressure of p over the particles carrying pressure.
+  double nmae = 0;
+  // Σ_i |ŷ_i − y_i| / Σ_i |y_i|: the advection net's viscous part ν∇²u alone (the part it learns), Δv, p.
+  double relative_l1 = 0;
+  double rmse = 0;         // root mean square of |ŷ_i − y_i| (m/s², m/s or Pa)
+  std::size_t rows = 0;
+  // Pressure net: ‖A p̂ − b‖/‖b‖ of the prediction in the frame's MPS pressure equation (eq. 32), and
+  // the same of the MPS label itself (its CG tolerance plus the clamping of negative pressures).
+  double tolerance = 0, label_tolerance = 0;
+};
+
+// Per-frame errors on frames [first, last) of every scene (fractions of its frame count), at most
+// `max_per_scene` frames per scene (evenly spaced; 0: all).
+std::vector<NetFrameError> evaluate_network(Context& ctx, const TrainingData& data, const nn::NetModel& net, float l0,
+                                            double first, double last, std::size_t max_per_scene = 0);
+
 }  // namespace fgn

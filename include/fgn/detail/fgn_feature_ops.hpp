@@ -91,11 +91,12 @@ struct Vec3TargetOp {
   const std::uint32_t* node_particle;
   const Vec3* field;  // per particle
   Vec3 offset;        // subtracted before standardising (gravity for the advection target)
+  float scale;        // then multiplied by this (1/ν for the advection target: ∇²u)
   std::uint32_t first;  // field index = node_particle[k] − first
   Standardizer s;
   float* out;
   FGN_HD void operator()(std::uint32_t k) const {
-    const Vec3 v = field[node_particle[k] - first] - offset;
+    const Vec3 v = scale * (field[node_particle[k] - first] - offset);
     out[3 * static_cast<std::size_t>(k) + 0] = s.forward(0, v.x);
     out[3 * static_cast<std::size_t>(k) + 1] = s.forward(1, v.y);
     out[3 * static_cast<std::size_t>(k) + 2] = s.forward(2, v.z);

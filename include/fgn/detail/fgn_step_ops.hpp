@@ -15,6 +15,7 @@ struct AdvectOp {
   const float* prediction;  // rows × 3, standardised
   features::Standardizer s;
   Vec3 g;
+  float nu;
   float dt;
   std::uint32_t first;
   Vec3* x;
@@ -22,7 +23,7 @@ struct AdvectOp {
   Vec3* accel;  // per fluid row: a_adv
   FGN_HD void operator()(std::uint32_t r) const {
     const float* y = prediction + 3 * static_cast<std::size_t>(r);
-    const Vec3 a = Vec3{s.inverse(0, y[0]), s.inverse(1, y[1]), s.inverse(2, y[2])} + g;
+    const Vec3 a = g + nu * Vec3{s.inverse(0, y[0]), s.inverse(1, y[1]), s.inverse(2, y[2])};
     accel[r] = a;
     const std::uint32_t i = first + r;
     const Vec3 vs = v[i] + dt * a;

@@ -20,9 +20,10 @@ NetRole parse_net_role(const std::string& name);  // "advection", "collision", "
 
 // The features each network reads and what it predicts, in this build (their names are stored in
 // the model file and checked on loading):
-//  advection: node features [vx, vy, vz, fluid, gx, gy, gz, log10_nu] → [ax, ay, az], the viscous
-//             part a_adv − g of the acceleration (gravity is added exactly: it is an input the
-//             physics already knows);
+//  advection: node features [vx, vy, vz, fluid, gx, gy, gz, log10_nu] → the velocity Laplacian
+//             ∇²u = (a_adv − g)/ν; the simulator takes a_adv = g + ν∇²u (gravity and viscosity
+//             enter exactly: they are inputs the physics already knows, and one function serves
+//             every viscosity);
 //  collision: edge features [xi−xj (3), vi−vj (3)] of close pairs → Δv per fluid particle
 //             (sum over its edges, eq. 17);
 //  pressure:  node features [vx, vy, vz, eta = n*/n0, fluid] → p.

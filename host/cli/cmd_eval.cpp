@@ -1,0 +1,254 @@
+// `fgn eval`: the metrics of DESIGN.md §6.
+//   fgn eval rollout RUN.h5 --reference MPS.h5 --scene SCENE   per-frame density deviation, divergence
+//        and Chamfer distance of a rollout against the ground truth (CSV, Markdown summary, plots);
+//   fgn eval nets --model MODEL --data DATA.h5                 each network's errors on held-out frames
+//        (paper Table 2: advection normalised MAE, pressure relative tolerance, collision error).
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "cli/commands.hpp"
+#include "cli/progress.hpp"
+#include "fgn/backend.hpp"
+#include "fgn/context.hpp"
+#include "fgn/error.hpp"
+#include "fgn/evaluation.hpp"
+#include "fgn/mps_constants.hpp"
+#include "fgn/nn/model.hpp"
+#include "fgn/plot.hpp"
+#include "fgn/scene.hpp"
+#include "fgn/trajectory.hpp"
+#include "fgn/training.hpp"
+
+namespace fgn::cli {
+namespace {
+
+struct RolloutOptions {
+  std::string run, reference, scene, out = "eval", label;
+  bool quiet = false;
+};
+
+struct Stats {
+  double sum = 0, max = 0;
+  std::size_t n = 0;
+  void add(double v) {
+    sum += v;
+    max = std::max(max, v);
+    ++n;
+  }
+  double mean() const { return n ? sum / static_cast<double>(n) : 0.0; }
+};
+
+HostParticles initial_state(const HostParticles& boundary, const TrajectoryFrame& f) {
+  HostParticles all = boundary;
+  for (std::size_t i = 0; i < f.size(); ++i) all.push_back(f.position[i], f.velocity[i], ParticleKind::fluid);
+  all.sort_by_kind();
+  return all;
+}
+
+int run_rollout(const RolloutOptions& o) {
+  const Scene scene = load_scene(o.scene);
+  const TrajectoryReader run(o.run), ref(o.reference);
+  FGN_EXPECTS(run.num_frames() > 0 && ref.num_frames() > 0, o.run, " or ", o.reference, " holds no frames");
+  const HostParticles boundary = ref.boundary();
+  // η* = n0 from the ground truth's first frame (the scene's initial state).
+  const TrajectoryFrame first = ref.read_frame(0);
+  const HostParticles init = initial_state(boundary, first);
+  const LatticeConstants lattice = initial_lattice_constants(init, scene.physics.l0, scene.solver.mps.re_number_density,
+                                                             scene.solver.mps.re_laplacian);
+  // Frames are matched by simulated time (runs at different dt compare at equal times).
+  std::filesystem::create_directories(o.out);
+  const std::string label = o.label.empty() ? run.metadata().solver : o.label;
+  const std::string csv_path = o.out + "/rollout_metrics.csv";
+  std::FILE* csv = std::fopen(csv_path.c_str(), "w");
+  FGN_EXPECTS(csv != nullptr, "cannot write ", csv_path);
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> closer(csv, &std::fclose);
+  std::fprintf(csv, "time_s,run_step,reference_step,chamfer_m,density_deviation_run,density_deviation_reference,"
+                    "interior_density_deviation_run,interior_density_deviation_reference,divergence_run,"
+                    "divergence_reference,fluid_run,fluid_reference\n");
+  std::vector<double> t, cd, ddr, ddg, dvr, dvg;
+  Stats s_cd, s_ddr, s_ddg, s_dvr, s_dvg, s_idr, s_idg;
+  std::size_t j = 0;
+  Progress progress("frame", static_cast<std::int64_t>(run.num_frames()), o.quiet);
+  for (std::size_t k = 0; k < run.num_frames(); ++k) {
+    const TrajectoryFrameInfo ri = run.frame_info(k);
+    const double tol = 0.25 * std::min(run.metadata().dt, ref.metadata().dt);
+    while (j + 1 < ref.num_frames() && ref.frame_info(j).time < ri.time - tol) ++j;
+    if (std::abs(ref.frame_info(j).time - ri.time) > tol) continue;
+    const TrajectoryFrame fr = run.read_frame(k), fg = ref.read_frame(j);
+    const double c = chamfer_distance(Span<const Vec3>(fr.position.data(), fr.size()),
+                                      Span<const Vec3>(fg.position.data(), fg.size()));
+    const FieldMetrics mr = field_metrics(scene, lattice, boundary, Span<const Vec3>(fr.position.data(), fr.size()),
+                                          Span<const Vec3>(fr.velocity.data(), fr.size()));
+    const FieldMetrics mg = field_metrics(scene, lattice, boundary, Span<const Vec3>(fg.position.data(), fg.size()),
+                                          Span<const Vec3>(fg.velocity.data(), fg.size()));
+    std::fprintf(csv, "%.6f,%lld,%lld,%.6e,%.6e,%.6e,%.6e,%.6e,%.6e,%.6e,%zu,%zu\n", ri.time,
+                 static_cast<long long>(ri.step), static_cast<long long>(ref.frame_info(j).step), c,
+                 mr.density_deviation_mean, mg.density_deviation_mean, mr.interior_density_deviation_mean,
+                 mg.interior_density_deviation_mean, mr.divergence_mean, mg.divergence_mean, mr.fluid, mg.fluid);
+    t.push_back(ri.time);
+    cd.push_back(1e3 * c);
+    ddr.push_back(mr.density_deviation_mean);
+    ddg.push_back(mg.density_deviation_mean);
+    dvr.push_back(mr.divergence_mean);
+    dvg.push_back(mg.divergence_mean);
+    if (ri.step > 0) {  // the initial frame is the same state for both
+      s_cd.add(c);
+      s_ddr.add(mr.density_deviation_mean);
+      s_ddg.add(mg.density_deviation_mean);
+      s_idr.add(mr.interior_density_deviation_mean);
+      s_idg.add(mg.interior_density_deviation_mean);
+      s_dvr.add(mr.divergence_mean);
+      s_dvg.add(mg.divergence_mean);
+    }
+    progress.update(static_cast<std::int64_t>(k + 1), "");
+  }
+  progress.finish();
+  FGN_EXPECTS(!t.empty(), o.run, " and ", o.reference, " share no frame times");
+
+  // Summary (Markdown), as the paper's Table 1.
+  const std::string md_path = o.out + "/rollout_summary.md";
+  std::FILE* md = std::fopen(md_path.c_str(), "w");
+  FGN_EXPECTS(md != nullptr, "cannot write ", md_path);
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> md_closer(md, &std::fclose);
+  auto line = [&](const char* fmt, auto... args) {
+    std::fprintf(md, fmt, args...);
+    std::printf(fmt, args...);
+  };
+  line("%s", "");
+  line("%s vs %s (%s), %zu frames up to t = %.3f s\n\n", o.run.c_str(), o.reference.c_str(), scene.name.c_str(),
+       t.size(), t.back());
+  line("| metric | %s mean | %s max | ground truth mean | ground truth max |\n|---|---|---|---|---|\n", label.c_str(),
+       label.c_str());
+  line("| density deviation | %.4f | %.4f | %.4f | %.4f |\n", s_ddr.mean(), s_ddr.max, s_ddg.mean(), s_ddg.max);
+  line("| density deviation (interior) | %.4f | %.4f | %.4f | %.4f |\n", s_idr.mean(), s_idr.max, s_idg.mean(),
+       s_idg.max);
+  line("| velocity divergence (1/s) | %.4f | %.4f | %.4f | %.4f |\n", s_dvr.mean(), s_dvr.max, s_dvg.mean(), s_dvg.max);
+  line("| Chamfer distance to ground truth (mm) | %.2f | %.2f | | |\n", 1e3 * s_cd.mean(), 1e3 * s_cd.max);
+
+  // Plots (paper Fig. 3).
+  Plot pd("Density deviation: " + scene.name);
+  pd.set_x_label("t [s]").set_y_label("mean |eta - eta*| / eta*");
+  pd.add_line(label, t, ddr);
+  pd.add_line("MPS ground truth", t, ddg);
+  pd.save(o.out + "/density_deviation.png");
+  Plot pv("Velocity divergence: " + scene.name);
+  pv.set_x_label("t [s]").set_y_label("mean |div u| [1/s]");
+  pv.add_line(label, t, dvr);
+  pv.add_line("MPS ground truth", t, dvg);
+  pv.save(o.out + "/divergence.png");
+  Plot pc("Chamfer distance to the ground truth: " + scene.name);
+  pc.set_x_label("t [s]").set_y_label("Chamfer distance [mm]");
+  pc.add_line(label, t, cd);
+  pc.save(o.out + "/chamfer.png");
+  if (!o.quiet) std::fprintf(stderr, "wrote %s, %s and plots in %s\n", csv_path.c_str(), md_path.c_str(), o.out.c_str());
+  return 0;
+}
+
+struct NetsOptions {
+  std::string model, net = "all", backend = "auto", out;
+  std::vector<std::string> data;
+  double first = 0.0, last = 1.0;
+  std::size_t frames_per_scene = 0;
+};
+
+int run_nets(const NetsOptions& o) {
+  const Backend backend = resolve_backend(o.backend);
+  FGN_EXPECTS(o.first >= 0 && o.first < o.last && o.last <= 1, "--first/--last must satisfy 0 <= first < last <= 1");
+  const nn::FgnModel model = nn::load_model(o.model);
+  const TrainingData data = load_training_data(o.data);
+  Context ctx(backend);
+  std::vector<nn::NetRole> roles;
+  if (o.net == "all") {
+    roles = {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure};
+  } else {
+    roles = {nn::parse_net_role(o.net)};
+  }
+  std::FILE* csv = nullptr;
+  if (!o.out.empty()) {
+    csv = std::fopen(o.out.c_str(), "w");
+    FGN_EXPECTS(csv != nullptr, "cannot write ", o.out);
+    std::fprintf(csv, "net,scene,frame,rows,loss,nmae,relative_l1,rmse,tolerance,label_tolerance\n");
+  }
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> closer(csv, [](std::FILE* f) { return f ? std::fclose(f) : 0; });
+  std::printf("| net | frames | loss (standardised) | normalised MAE (eq. 31) | relative L1 | RMSE | relative tolerance "
+              "(eq. 32) | MPS label's tolerance |\n|---|---|---|---|---|---|---|---|\n");
+  for (nn::NetRole role : roles) {
+    FGN_EXPECTS(model.has(role), o.model, " holds no ", nn::to_string(role), " network");
+    const auto errs = evaluate_network(ctx, data, model.net(role), model.l0, o.first, o.last, o.frames_per_scene);
+    auto mean_sd = [&](auto get) {
+      double s = 0, q = 0;
+      for (const auto& e : errs) {
+        s += get(e);
+        q += get(e) * get(e);
+      }
+      const double n = static_cast<double>(std::max<std::size_t>(1, errs.size()));
+      const double m = s / n;
+      return std::pair<double, double>{m, std::sqrt(std::max(0.0, q / n - m * m))};
+    };
+    const auto loss = mean_sd([](const NetFrameError& e) { return e.loss; });
+    const auto nmae = mean_sd([](const NetFrameError& e) { return e.nmae; });
+    const auto l1 = mean_sd([](const NetFrameError& e) { return e.relative_l1; });
+    const auto rmse = mean_sd([](const NetFrameError& e) { return e.rmse; });
+    const auto tol = mean_sd([](const NetFrameError& e) { return e.tolerance; });
+    const auto ltol = mean_sd([](const NetFrameError& e) { return e.label_tolerance; });
+    const bool prs = role == nn::NetRole::pressure;
+    char tol_s[64] = "", ltol_s[64] = "";
+    if (prs) {
+      std::snprintf(tol_s, sizeof tol_s, "%.2f%% ± %.2f%%", 100 * tol.first, 100 * tol.second);
+      std::snprintf(ltol_s, sizeof ltol_s, "%.2f%%", 100 * ltol.first);
+    }
+    std::printf("| %s | %zu | %.4g | %.2f%% ± %.2f%% | %.2f%% | %.4g | %s | %s |\n", nn::to_string(role), errs.size(),
+                loss.first, 100 * nmae.first, 100 * nmae.second, 100 * l1.first, rmse.first, tol_s, ltol_s);
+    std::fflush(stdout);
+    if (csv)
+      for (const auto& e : errs)
+        std::fprintf(csv, "%s,%zu,%zu,%zu,%.6e,%.6e,%.6e,%.6e,%.6e,%.6e\n", nn::to_string(role), e.scene, e.frame,
+                     e.rows, e.loss, e.nmae, e.relative_l1, e.rmse, e.tolerance, e.label_tolerance);
+  }
+  return 0;
+}
+
+}  // namespace
+
+void add_eval_command(CLI::App& app) {
+  auto* cmd = app.add_subcommand("eval", "Metrics of rollouts and networks (DESIGN.md §6)");
+  cmd->require_subcommand(1);
+
+  auto r = std::make_shared<RolloutOptions>();
+  auto* roll = cmd->add_subcommand("rollout", "Density deviation, divergence and Chamfer distance against the MPS ground truth");
+  roll->add_option("run", r->run, "Trajectory to score (fgn simulate)")->required()->check(CLI::ExistingFile);
+  roll->add_option("--reference", r->reference, "Ground-truth trajectory of the same scene")->required()->check(CLI::ExistingFile);
+  roll->add_option("--scene", r->scene, "The scene file both were run from")->required()->check(CLI::ExistingFile);
+  roll->add_option("--out", r->out, "Folder for the CSV, the summary and the plots")->capture_default_str();
+  roll->add_option("--label", r->label, "Name of the run in tables and plots (default: its solver)");
+  roll->add_flag("-q,--quiet", r->quiet, "No progress output");
+  roll->callback([r] {
+    const int rc = run_rollout(*r);
+    if (rc != 0) throw CLI::RuntimeError(rc);
+  });
+
+  auto n = std::make_shared<NetsOptions>();
+  auto* nets = cmd->add_subcommand("nets", "Each network's errors on dataset frames (paper Table 2)");
+  nets->add_option("--model", n->model, "Model file")->required()->check(CLI::ExistingFile);
+  nets->add_option("--data", n->data, "Dataset files (fgn generate)")->required()->check(CLI::ExistingFile);
+  nets->add_option("--net", n->net, "advection, collision, pressure or all")
+      ->check(CLI::IsMember({"advection", "collision", "pressure", "all"}))
+      ->capture_default_str();
+  nets->add_option("--first", n->first, "First fraction of every scene's frames used")->capture_default_str();
+  nets->add_option("--last", n->last, "End fraction of every scene's frames used")->capture_default_str();
+  nets->add_option("--frames-per-scene", n->frames_per_scene, "At most this many frames per scene, evenly spaced (0: all)")
+      ->capture_default_str();
+  nets->add_option("--backend", n->backend, "auto, cpu or cuda")->check(CLI::IsMember({"auto", "cpu", "cuda"}))->capture_default_str();
+  nets->add_option("--csv", n->out, "Per-frame errors (CSV)");
+  nets->callback([n] {
+    const int rc = run_nets(*n);
+    if (rc != 0) throw CLI::RuntimeError(rc);
+  });
+}
+
+}  // namespace fgn::cli

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Reproduces the shipped model models/fgn_default.h5 from the repository alone: MPS labels of the 20
+# training scenes (scenes/training), plus runs of the same scenes with gravity and viscosity drawn
+# at random (the advection net's generalisation, paper Table 2), then the three networks, each on
+# its own (DESIGN.md §4). Every step is logged; the training log (CSV) lands next to the model.
+#   scripts/train-default-model.sh [WORK_DIR] [MODEL]      (defaults: train-work, models/fgn_default.h5)
+#   environment: FGN (the fgn binary, default build/fgn), FGN_BACKEND (auto), EPOCHS (4),
+#                FRAMES (training frames per epoch and net, 6000), STEPS (1000), PHYSICS_STEPS (300)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+fgn=${FGN:-build/fgn}
+work=${1:-train-work}
+model=${2:-models/fgn_default.h5}
+backend=${FGN_BACKEND:-auto}
+epochs=${EPOCHS:-4}
+frames=${FRAMES:-6000}
+steps=${STEPS:-1000}
+physics_steps=${PHYSICS_STEPS:-300}
+mkdir -p "$work" "$(dirname "$model")"
+log="${model%.h5}_training.csv"
+
+# Labels: 20 scenes x 1000 steps (every 2nd step recorded); 20 random-physics runs x 300 steps
+# with |g| in [1, 100] m/s² and ν in [0.001, 0.1] m²/s.
+"$fgn" generate scenes/training/case*.json --split train --steps "$steps" --every 2 --backend "$backend" \
+  --out "$work/train.h5" --overwrite --quiet
+"$fgn" generate scenes/training/case*.json --split physics --random-physics --seed 1 --steps "$physics_steps" --every 3 \
+  --backend "$backend" --out "$work/train_physics.h5" --overwrite --quiet
+
+common=(--epochs "$epochs" --max-frames "$frames" --lr 1e-3 --lr-step 2 --lr-gamma 0.3333 --seed 0 --backend "$backend")
+"$fgn" train --net advection --data "$work/train.h5" "$work/train_physics.h5" "${common[@]}" \
+  --out "$work/model_a.h5" --overwrite --log "$work/log_advection.csv"
+"$fgn" train --net collision --data "$work/train.h5" --base "$work/model_a.h5" "${common[@]}" \
+  --out "$work/model_ac.h5" --overwrite --log "$work/log_collision.csv"
+"$fgn" train --net pressure --data "$work/train.h5" --base "$work/model_ac.h5" "${common[@]}" \
+  --out "$work/model_acp.h5" --overwrite --log "$work/log_pressure.csv"
+{
+  head -1 "$work/log_advection.csv"
+  for n in advection collision pressure; do tail -n +2 "$work/log_$n.csv"; done
+} > "$log"
+cp "$work/model_acp.h5" "$model"
+echo "wrote $model and $log"

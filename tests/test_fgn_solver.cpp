@@ -1,0 +1,211 @@
+// Model files, training on MPS labels and the FGN simulator: model round trips and refusals,
+// training that lowers its loss and resumes from a checkpoint, per-network evaluation, and FGN
+// rollouts on both backends (CPU and CUDA steps agree).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+
+#include "fgn/dataset.hpp"
+#include "fgn/error.hpp"
+#include "fgn/fgn_solver.hpp"
+#include "fgn/label_recorder.hpp"
+#include "fgn/mps.hpp"
+#include "fgn/nn/model.hpp"
+#include "fgn/scene.hpp"
+#include "fgn/training.hpp"
+#include "test_util.hpp"
+
+namespace fgn {
+namespace {
+
+std::string temp_path(const std::string& name) { return std::string(FGN_BINARY_DIR) + "/" + name; }
+
+// A column collapsing in a small tank, with a second block falling on it (close pairs).
+const char* small_scene = R"({
+  "physics": {"l0": 0.05, "dt": 0.002},
+  "container": {"min": [0.025, 0.025, 0.025], "max": [0.725, 0.275, 0.625]},
+  "fluid": [{"shape": "box", "min": [0.025, 0.025, 0.025], "max": [0.275, 0.275, 0.375]},
+            {"shape": "box", "min": [0.425, 0.025, 0.325], "max": [0.575, 0.175, 0.475]}],
+  "run": {"steps": 40}
+})";
+
+nn::FgnModel untrained_model(float l0, std::uint64_t seed) {
+  nn::FgnModel m;
+  m.l0 = l0;
+  m.dt = 0.002f;
+  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure})
+    m.slot(r) = nn::new_net(r, nn::default_config(r), nn::default_cutoff(r), seed);
+  // Small outputs: the untrained nets stay a perturbation of the free fall.
+  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure})
+    for (float& s : m.slot(r)->output_std) s = 1e-3f;
+  return m;
+}
+
+// MPS labels of the small scene, every step for `steps` steps.
+const std::string& small_dataset() {
+  static const std::string path = [] {
+    const std::string p = temp_path("fgn_solver_small_dataset.h5");
+    const Scene scene = parse_scene(small_scene, "small scene");
+    const HostParticles initial = build_particles(scene);
+    Context ctx(Backend::cpu);
+    MpsSolver solver(ctx, scene, initial);
+    DatasetWriter writer(p, true);
+    DatasetSceneInfo info;
+    info.name = "small";
+    info.split = "train";
+    info.physics = scene.physics;
+    info.mps = scene.solver.mps;
+    info.lattice = solver.lattice();
+    writer.begin_scene(info, initial);
+    LabelRecorder rec(scene.solver.mps.surface_beta, solver.lattice().n0, 1,
+                      [&](const LabelFrame& f) { writer.write_frame(f); });
+    solver.set_observer(&rec);
+    for (int i = 0; i < 40; ++i) solver.step();
+    writer.end_scene();
+    writer.close();
+    return p;
+  }();
+  return path;
+}
+
+TEST(FgnModel, RoundTripsAndRefusesBadFiles) {
+  const nn::FgnModel m = untrained_model(0.05f, 3);
+  const std::string path = temp_path("fgn_model_roundtrip.h5");
+  nn::save_model(path, m, true);
+  EXPECT_THROW(nn::save_model(path, m, false), Error);  // exists
+  const nn::FgnModel r = nn::load_model(path);
+  EXPECT_FLOAT_EQ(r.l0, 0.05f);
+  for (nn::NetRole role : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure}) {
+    ASSERT_TRUE(r.has(role));
+    EXPECT_EQ(r.net(role).parameters, m.net(role).parameters);
+    EXPECT_EQ(r.net(role).output_std, m.net(role).output_std);
+    EXPECT_EQ(r.net(role).config.layers, m.net(role).config.layers);
+    EXPECT_FLOAT_EQ(r.net(role).cutoff_l0, m.net(role).cutoff_l0);
+  }
+  EXPECT_THROW(nn::load_model(temp_path("no_such_model.h5")), Error);
+  // A truncated copy and a file that is not HDF5.
+  {
+    std::ifstream in(path, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::ofstream(temp_path("fgn_model_truncated.h5"), std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+    std::ofstream(temp_path("fgn_model_text.h5")) << "not a model";
+  }
+  EXPECT_THROW(nn::load_model(temp_path("fgn_model_truncated.h5")), Error);
+  EXPECT_THROW(nn::load_model(temp_path("fgn_model_text.h5")), Error);
+  // A model for another resolution, or one that lacks a network, does not run a scene.
+  const Scene scene = parse_scene(small_scene, "small scene");
+  EXPECT_NO_THROW(nn::check_model_for_scene(r, path, scene));
+  nn::FgnModel coarse = r;
+  coarse.l0 = 0.1f;
+  EXPECT_THROW(nn::check_model_for_scene(coarse, path, scene), Error);
+  nn::FgnModel partial = r;
+  partial.pressure.reset();
+  EXPECT_THROW(nn::check_model_for_scene(partial, path, scene), Error);
+}
+
+TEST(FgnTraining, LowersTheLossAndResumesFromACheckpoint) {
+  const TrainingData data = load_training_data({small_dataset()});
+  ASSERT_EQ(data.frames(), 40u);
+  Context ctx(Backend::cpu);
+  for (nn::NetRole role : {nn::NetRole::advection, nn::NetRole::pressure}) {
+    TrainSettings st;
+    st.role = role;
+    st.config = nn::default_config(role);
+    st.epochs = 4;
+    st.learning_rate = 3e-3;
+    st.lr_step_epochs = 10;
+    st.holdout = 0.2;
+    st.seed = 5;
+    std::vector<EpochReport> reps;
+    const nn::NetModel full = train_network(ctx, data, st, [&](const EpochReport& r) { reps.push_back(r); });
+    ASSERT_EQ(reps.size(), 4u);
+    EXPECT_LT(reps.back().train_loss, 0.5 * reps.front().train_loss) << nn::to_string(role);
+    EXPECT_TRUE(std::isfinite(reps.back().holdout_loss));
+    // Two epochs with a checkpoint, then a resumed run to four: the same network.
+    st.checkpoint = temp_path(std::string("fgn_train_") + nn::to_string(role) + ".ckpt");
+    st.epochs = 2;
+    train_network(ctx, data, st, nullptr);
+    st.epochs = 4;
+    st.resume = true;
+    std::vector<EpochReport> resumed;
+    const nn::NetModel cont = train_network(ctx, data, st, [&](const EpochReport& r) { resumed.push_back(r); });
+    ASSERT_EQ(resumed.size(), 2u);
+    EXPECT_EQ(resumed.front().epoch, 3);
+    ASSERT_EQ(cont.parameters.size(), full.parameters.size());
+    double diff = 0, ref = 0;
+    for (std::size_t i = 0; i < full.parameters.size(); ++i) {
+      diff = std::max(diff, static_cast<double>(std::abs(cont.parameters[i] - full.parameters[i])));
+      ref = std::max(ref, static_cast<double>(std::abs(full.parameters[i])));
+    }
+    EXPECT_LE(diff, 1e-5 * ref) << nn::to_string(role);
+    // The evaluation reports the same loss as training does on the held-out frames.
+    const auto errs = evaluate_network(ctx, data, full, data.l0, 0.8, 1.0);
+    ASSERT_EQ(errs.size(), 8u);
+    double mean = 0;
+    for (const auto& e : errs) {
+      mean += e.loss / 8.0;
+      EXPECT_GT(e.rows, 0u);
+      EXPECT_TRUE(std::isfinite(e.nmae));
+    }
+    EXPECT_NEAR(mean, reps.back().holdout_loss, 1e-6 * (1 + mean));
+    if (role == nn::NetRole::pressure) {
+      for (const auto& e : errs) {
+        EXPECT_LT(e.label_tolerance, 1e-3);  // the labels solve their pressure equation
+        EXPECT_GT(e.tolerance, e.label_tolerance);
+        EXPECT_TRUE(std::isfinite(e.tolerance));
+      }
+    }
+  }
+}
+
+// Runs the small scene with an FGN model for `steps` steps; returns the fluid positions by id.
+std::vector<Vec3> rollout(Backend backend, const nn::FgnModel& model, int steps) {
+  const Scene scene = parse_scene(small_scene, "small scene");
+  const HostParticles initial = build_particles(scene);
+  Context ctx(backend);
+  FgnSolver solver(ctx, scene, initial, model, "test model");
+  for (int s = 0; s < steps; ++s) solver.step();
+  const ParticleSet& ps = solver.particles();
+  const auto x = ps.position.to_host();
+  const auto id = ps.id.to_host();
+  std::vector<Vec3> by_id(initial.size());
+  for (std::size_t i = ps.fluid_begin(); i < ps.size(); ++i) by_id.at(id[i]) = x[i];
+  EXPECT_EQ(ps.fluid_count(), initial.counts().fluid);
+  EXPECT_EQ(solver.steps_taken(), steps);
+  return by_id;
+}
+
+TEST(FgnSolver, RolloutFallsUnderGravityOnTheCpu) {
+  const nn::FgnModel m = untrained_model(0.05f, 11);
+  const Scene scene = parse_scene(small_scene, "small scene");
+  const HostParticles initial = build_particles(scene);
+  const auto x = rollout(Backend::cpu, m, 30);
+  double dz = 0;
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < initial.size(); ++i) {
+    if (initial.kind[i] != ParticleKind::fluid) continue;
+    ASSERT_TRUE(std::isfinite(x[i].x) && std::isfinite(x[i].y) && std::isfinite(x[i].z));
+    dz += x[i].z - initial.position[i].z;
+    ++n;
+  }
+  // The falling block drops about g t²/2 = 1.8 cm in 0.06 s; the column barely moves.
+  EXPECT_LT(dz / static_cast<double>(n), -1e-3);
+}
+
+TEST(FgnSolverCuda, StepsAgreeWithCpu) {
+  FGN_REQUIRE_CUDA();
+  const nn::FgnModel m = untrained_model(0.05f, 11);
+  for (int steps : {1, 10}) {
+    const auto a = rollout(Backend::cpu, m, steps);
+    const auto b = rollout(Backend::cuda, m, steps);
+    ASSERT_EQ(a.size(), b.size());
+    double worst = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) worst = std::max(worst, static_cast<double>(norm(a[i] - b[i])));
+    EXPECT_LT(worst, 1e-5 * steps) << steps << " steps";
+  }
+}
+
+}  // namespace
+}  // namespace fgn
