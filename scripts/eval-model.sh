@@ -3,7 +3,8 @@
 # Table 2), FGN rollouts against the MPS ground truth of the dam collapse and the water fall (Table
 # 1, Fig. 3), and the time-step study (Fig. 5: the model trained at 2 ms run at 2, 4 and 8 ms).
 #   scripts/eval-model.sh [MODEL] [OUT_DIR]     (defaults: models/fgn_default.h5, eval-out)
-#   environment: FGN (default build/fgn), FGN_BACKEND (auto), STEPS_4K (1000), STEPS_25K (1000)
+#   environment: FGN (default build/fgn), FGN_BACKEND (auto), STEPS_4K (1000), STEPS_25K (1000),
+#                TEST_STEPS (steps of each test-set run, 400)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 fgn=${FGN:-build/fgn}
@@ -12,13 +13,14 @@ out=${2:-eval-out}
 backend=${FGN_BACKEND:-auto}
 s4k=${STEPS_4K:-1000}
 s25k=${STEPS_25K:-1000}
+test_steps=${TEST_STEPS:-400}
 mkdir -p "$out"
 
 # Test data: the 5 test scenes (random initial velocities, unseen obstacles) and, for the advection
 # net, 10 runs of them with |g| in [1, 100] m/s² and ν in [0.001, 0.1] m²/s.
-"$fgn" generate scenes/test/case*.json --split test --steps 400 --every 20 --backend "$backend" \
+"$fgn" generate scenes/test/case*.json --split test --steps "$test_steps" --every 20 --backend "$backend" \
   --out "$out/test.h5" --overwrite --quiet
-"$fgn" generate scenes/test/case*.json --split generalization --random-physics --repeat 2 --seed 7 --steps 400 \
+"$fgn" generate scenes/test/case*.json --split generalization --random-physics --repeat 2 --seed 7 --steps "$test_steps" \
   --every 20 --backend "$backend" --out "$out/test_physics.h5" --overwrite --quiet
 {
   echo "## Networks on the varied-g-and-ν test set (advection) and the test scenes"
