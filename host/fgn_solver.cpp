@@ -11,7 +11,6 @@
 #include "fgn/detail/mps_ops.hpp"
 #include "fgn/detail/parallel.hpp"
 #include "fgn/error.hpp"
-#include "/tmp/prof.hpp"
 #include "fgn/fgn_graphs.hpp"
 #include "fgn/neighbor_search.hpp"
 #include "fgn/nn/networks.hpp"
@@ -82,11 +81,13 @@ struct FgnSolver::Impl {
   FgnStepStats stats;
   std::unique_ptr<StageTimer> timer;
 
-  Impl(Context& context, const Scene& s, const HostParticles& initial, const nn::FgnModel& model)
+  Impl(Context& context, const Scene& s, const HostParticles& initial, const nn::FgnModel& model,
+       const LatticeConstants* given)
       : ctx(context),
         scene(s),
-        lattice(initial_lattice_constants(initial, s.physics.l0, s.solver.mps.re_number_density,
-                                          s.solver.mps.re_laplacian)),
+        lattice(given ? *given
+                      : initial_lattice_constants(initial, s.physics.l0, s.solver.mps.re_number_density,
+                                                  s.solver.mps.re_laplacian)),
         c(detail::mps::make_coefficients(s, lattice)),
         domain(scene_domain(s, initial)),
         ps(initial, context.space()),
@@ -163,18 +164,14 @@ struct FgnSolver::Impl {
     // Number density at x** (the MPS formula, at re_n) and the particles carrying pressure.
     const std::uint32_t n_solve = n - nd;
     const Span<const Vec3> solver_x(x + nd, n_solve);
-    ProfT pt("d");
     fluid_grid.bin_async(ctx, Span<const Vec3>(x + nb, nf), nb);
-    pt.lap("nd.bin");
     find_neighbors(ctx, {solver_x, nd}, c.re_n, {&boundary_grid, &fluid_grid}, list_n);
-    pt.lap("nd.find");
     const detail::mps::NeighborRows rows{list_n.offsets().data(), list_n.indices().data()};
     divergence.resize(n_solve);
     carry.resize(n_solve);
     detail::parallel_for(ctx, n_solve,
                          detail::mps::DensityDivergenceOp{c, x, v, rows, nd, ps.number_density.data(),
                                                           divergence.data(), carry.data()});
-    pt.lap("nd.op");
     mark(fgn_density);
 
     // Graph 2 and the pressure net (eq. 24).
@@ -214,9 +211,9 @@ struct FgnSolver::Impl {
 };
 
 FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& model,
-                     const std::string& model_path) {
+                     const std::string& model_path, const LatticeConstants* lattice) {
   nn::check_model_for_scene(model, model_path, scene);
-  impl_ = std::make_unique<Impl>(ctx, scene, initial, model);
+  impl_ = std::make_unique<Impl>(ctx, scene, initial, model, lattice);
 }
 FgnSolver::~FgnSolver() = default;
 

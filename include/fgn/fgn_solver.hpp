@@ -43,8 +43,10 @@ std::vector<std::string> fgn_stage_names();
 class FgnSolver {
  public:
   // The model must hold all three networks, trained at the scene's l0 (fgn::Error otherwise).
+  // n0 and λ are taken from `initial`, or from `lattice` when given (a run restarted from a later
+  // state keeps the constants of its initial lattice).
   FgnSolver(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& model,
-            const std::string& model_path);
+            const std::string& model_path, const LatticeConstants* lattice = nullptr);
   ~FgnSolver();
   FgnSolver(const FgnSolver&) = delete;
   FgnSolver& operator=(const FgnSolver&) = delete;
