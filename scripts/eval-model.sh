@@ -29,6 +29,12 @@ mkdir -p "$out"
     --csv "$out/nets_advection_physics.csv"
   echo
   "$fgn" eval nets --model "$model" --data "$out/test.h5" --backend "$backend" --csv "$out/nets_test.csv"
+  echo
+  echo "## One- and two-step position error from ground-truth states (Table 4)"
+  echo
+  "$fgn" generate scenes/test/case*.json --split steps --steps 40 --every 1 --backend "$backend" \
+    --out "$out/test_steps.h5" --overwrite --quiet
+  "$fgn" eval steps --model "$model" --data "$out/test_steps.h5" --frames-per-scene 10 --backend "$backend"
 } | tee "$out/nets.md"
 
 run() {  # run NAME SOLVER SCENE STEPS DT EVERY

@@ -2,21 +2,26 @@
 //   fgn eval rollout RUN.h5 --reference MPS.h5 --scene SCENE   per-frame density deviation, divergence
 //        and Chamfer distance of a rollout against the ground truth (CSV, Markdown summary, plots);
 //   fgn eval nets --model MODEL --data DATA.h5                 each network's errors on held-out frames
-//        (paper Table 2: advection normalised MAE, pressure relative tolerance, collision error).
+//        (paper Table 2: advection normalised MAE, pressure relative tolerance, collision error);
+//   fgn eval steps --model MODEL --data DATA.h5                one- and two-step position error of
+//        FGN started from ground-truth states (paper Table 4), on datasets recorded every step.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "cli/commands.hpp"
 #include "cli/progress.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/context.hpp"
+#include "fgn/dataset.hpp"
 #include "fgn/error.hpp"
 #include "fgn/evaluation.hpp"
+#include "fgn/fgn_solver.hpp"
 #include "fgn/mps_constants.hpp"
 #include "fgn/nn/model.hpp"
 #include "fgn/plot.hpp"
@@ -213,6 +218,70 @@ int run_nets(const NetsOptions& o) {
   return 0;
 }
 
+struct StepsOptions {
+  std::string model, backend = "auto";
+  std::vector<std::string> data;
+  std::size_t frames_per_scene = 20;
+};
+
+// Table 4: from the MPS state of frame f, one and two FGN steps against frames f+1 and f+2 (which
+// must be the next steps), particles matched by id; squared errors in units of l0².
+int run_steps(const StepsOptions& o) {
+  const Backend backend = resolve_backend(o.backend);
+  const nn::FgnModel model = nn::load_model(o.model);
+  Context ctx(backend);
+  double sum1 = 0, sum2 = 0;
+  std::size_t n1 = 0, n2 = 0, starts = 0;
+  for (const std::string& path : o.data) {
+    const DatasetReader r(path);
+    for (std::size_t k = 0; k < r.num_scenes(); ++k) {
+      const DatasetSceneInfo& info = r.scene(k);
+      const std::size_t frames = r.num_frames(k);
+      if (frames < 3) continue;
+      Scene scene;
+      scene.name = info.name;
+      scene.physics = info.physics;
+      scene.solver.mps = info.mps;
+      const HostParticles& boundary = r.boundary(k);
+      const std::size_t every = std::max<std::size_t>(1, (frames - 2) / std::max<std::size_t>(1, o.frames_per_scene));
+      for (std::size_t f = 0; f + 2 < frames; f += every) {
+        const LabelFrame a = r.read_frame(k, f), b = r.read_frame(k, f + 1), c = r.read_frame(k, f + 2);
+        FGN_EXPECTS(b.step == a.step + 1 && c.step == a.step + 2, path, ": scene '", info.name,
+                    "' is not recorded every step (record it with fgn generate --every 1)");
+        HostParticles state = boundary;
+        for (std::size_t i = 0; i < a.fluid(); ++i) state.push_back(a.x[i], a.v[i], ParticleKind::fluid);
+        // Particle ids of the solver are its initial indices: map them back to the frame's ids.
+        std::vector<std::uint32_t> frame_id(state.size(), 0);
+        for (std::size_t i = 0; i < a.fluid(); ++i) frame_id[boundary.size() + i] = a.id[i];
+        FgnSolver solver(ctx, scene, state, model, o.model, &info.lattice);
+        for (int s = 1; s <= 2; ++s) {
+          solver.step();
+          const LabelFrame& truth = s == 1 ? b : c;
+          std::unordered_map<std::uint32_t, Vec3> at;
+          for (std::size_t i = 0; i < truth.fluid(); ++i) at.emplace(truth.id[i], truth.x[i]);
+          const ParticleSet& ps = solver.particles();
+          const auto x = ps.position.to_host();
+          const auto id = ps.id.to_host();
+          const double l0 = info.physics.l0;
+          for (std::size_t i = ps.fluid_begin(); i < ps.size(); ++i) {
+            const auto it = at.find(frame_id.at(id[i]));
+            if (it == at.end()) continue;
+            const double e2 = static_cast<double>(norm2(x[i] - it->second)) / (l0 * l0);
+            (s == 1 ? sum1 : sum2) += e2;
+            ++(s == 1 ? n1 : n2);
+          }
+        }
+        ++starts;
+      }
+    }
+  }
+  FGN_EXPECTS(starts > 0, "no scene of the data has three consecutive frames");
+  std::printf("| start states | one-step position MSE (l0²) | two-step position MSE (l0²) |\n|---|---|---|\n");
+  std::printf("| %zu | %.4e | %.4e |\n", starts, sum1 / static_cast<double>(std::max<std::size_t>(1, n1)),
+              sum2 / static_cast<double>(std::max<std::size_t>(1, n2)));
+  return 0;
+}
+
 }  // namespace
 
 void add_eval_command(CLI::App& app) {
@@ -247,6 +316,20 @@ void add_eval_command(CLI::App& app) {
   nets->add_option("--csv", n->out, "Per-frame errors (CSV)");
   nets->callback([n] {
     const int rc = run_nets(*n);
+    if (rc != 0) throw CLI::RuntimeError(rc);
+  });
+
+  auto st = std::make_shared<StepsOptions>();
+  auto* steps = cmd->add_subcommand("steps", "One- and two-step position error from ground-truth states (paper Table 4)");
+  steps->add_option("--model", st->model, "Model file")->required()->check(CLI::ExistingFile);
+  steps->add_option("--data", st->data, "Dataset files recorded every step (fgn generate --every 1)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  steps->add_option("--frames-per-scene", st->frames_per_scene, "Start states per scene, evenly spaced")
+      ->capture_default_str();
+  steps->add_option("--backend", st->backend, "auto, cpu or cuda")->check(CLI::IsMember({"auto", "cpu", "cuda"}))->capture_default_str();
+  steps->callback([st] {
+    const int rc = run_steps(*st);
     if (rc != 0) throw CLI::RuntimeError(rc);
   });
 }
