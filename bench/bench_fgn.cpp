@@ -3,6 +3,7 @@
 // --model a model with the paper's architecture and freshly initialised weights is used (its outputs
 // scaled down so the flow stays physical for the run).
 //   fgn_bench_fgn [--backend cuda|cpu] [--model M.h5] [--scenes a.json,b.json] [--steps N] [--warmup N] [--json out.json]
+//                 [--fused]   (GPU: also time each scene with the fused inference kernels)
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -52,6 +53,7 @@ int main(int argc, char** argv) {
   std::string scenes_arg = std::string(FGN_SOURCE_DIR) + "/scenes/dam_collapse_4k.json," + FGN_SOURCE_DIR +
                            "/scenes/dam_collapse_30k.json";
   int steps = 100, warmup = 10;
+  bool with_fused = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -67,8 +69,9 @@ int main(int argc, char** argv) {
     else if (a == "--steps") steps = std::stoi(next());
     else if (a == "--warmup") warmup = std::stoi(next());
     else if (a == "--json") json_path = next();
+    else if (a == "--fused") with_fused = true;
     else {
-      std::fprintf(stderr, "usage: %s [--backend auto|cpu|cuda] [--model M.h5] [--scenes a.json,b.json] [--steps N] [--warmup N] [--json out.json]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--backend auto|cpu|cuda] [--model M.h5] [--scenes a.json,b.json] [--steps N] [--warmup N] [--json out.json] [--fused]\n", argv[0]);
       return 2;
     }
   }
@@ -91,6 +94,8 @@ int main(int argc, char** argv) {
   std::printf("---|\n");
   bool first_row = true;
   for (const std::string& path : split(scenes_arg)) {
+   for (const bool fused : {false, true}) {
+    if (fused && !(with_fused && backend == fgn::Backend::cuda)) continue;
     const fgn::Scene scene = fgn::load_scene(path);
     const fgn::HostParticles initial = fgn::build_particles(scene);
     const fgn::nn::FgnModel model =
@@ -102,6 +107,7 @@ int main(int argc, char** argv) {
       std::size_t free0 = 0, total = 0;
       if (ctx.is_cuda()) fgn::detail::cuda::memory_info(free0, total);
       fgn::FgnSolver solver(ctx, scene, initial, model, model_path.empty() ? "(untrained)" : model_path);
+      solver.set_fused_inference(fused);
       solver.enable_timing(pass == 1);
       std::vector<double> ms;
       for (int s = 0; s < warmup + steps; ++s) {
@@ -131,18 +137,20 @@ int main(int argc, char** argv) {
       }
     }
     std::printf("| %s | %zu / %zu | %s | %.3f | %.0f | %.0f |", scene.name.c_str(), initial.counts().fluid,
-                initial.size(), fgn::to_string(backend), median_ms, pairs, nodes);
+                initial.size(), fused ? "cuda (fused)" : fgn::to_string(backend), median_ms, pairs, nodes);
     for (double s : stage) std::printf(" %.3f |", s);
     std::printf(" %.0f |\n", mib);
     std::fflush(stdout);
     if (json) {
       json << (first_row ? "" : ",\n") << "  {\"scene\": \"" << scene.name << "\", \"fluid\": " << initial.counts().fluid
            << ", \"total\": " << initial.size() << ", \"median_ms\": " << median_ms << ", \"close_pairs\": " << pairs
-           << ", \"pressure_nodes\": " << nodes << ", \"gpu_mib\": " << mib << ", \"stages_ms\": {";
+           << ", \"pressure_nodes\": " << nodes << ", \"gpu_mib\": " << mib << ", \"fused\": " << (fused ? "true" : "false")
+           << ", \"stages_ms\": {";
       for (std::size_t k = 0; k < stage.size(); ++k) json << (k ? ", " : "") << "\"" << names[k] << "\": " << stage[k];
       json << "}}";
     }
     first_row = false;
+   }
   }
   if (json) json << "\n]}\n";
   return 0;

@@ -13,6 +13,7 @@
 #include "fgn/error.hpp"
 #include "fgn/fgn_graphs.hpp"
 #include "fgn/neighbor_search.hpp"
+#include "fgn/nn/fused.hpp"
 #include "fgn/nn/networks.hpp"
 #include "fluid_bookkeeping.hpp"
 
@@ -44,8 +45,10 @@ struct NetRun {
   nn::NetworkCache<float> cache;
   nn::Matrix<float> features, out;
   ft::Standardizer in, outs;
+  Buffer<float> scratch;  // the fused kernels' embeddings
+  bool fused = false;     // node network on the GPU through nn::fused_node_forward
   NetRun(const nn::NetModel& m, MemorySpace s)
-      : model(m), net(m.config, s), params(s), cache(s), features(s), out(s),
+      : model(m), net(m.config, s), params(s), cache(s), features(s), out(s), scratch(s),
         in(ft::make_standardizer(m.input_mean, m.input_std)), outs(ft::make_standardizer(m.output_mean, m.output_std)) {
     params.copy_from_host(m.parameters.data(), m.parameters.size());
   }
@@ -55,6 +58,10 @@ struct NetRun {
     b.edge_weight = g.weight.data();
     b.features = features.view();
     b.output_rows = output_rows;
+    if (fused) {
+      nn::fused_node_forward(ctx, model.config, net.layout(), params.data(), b, out, scratch);
+      return;
+    }
     net.forward(ctx, params.data(), b, out, &cache);
   }
 };
@@ -229,6 +236,11 @@ void FgnSolver::enable_timing(bool on) {
   if (!on) impl_->timer.reset();
 }
 const StageTimer* FgnSolver::timer() const { return impl_->timer.get(); }
+void FgnSolver::set_fused_inference(bool on) {
+  for (NetRun* r : {&impl_->adv, &impl_->prs})
+    r->fused = on && impl_->ctx.is_cuda() && nn::fused_inference_supported(r->model.config);
+}
+bool FgnSolver::fused_inference() const { return impl_->adv.fused || impl_->prs.fused; }
 void FgnSolver::reset_timing() {
   if (impl_->timer) impl_->timer->reset();
 }

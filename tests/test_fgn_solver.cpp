@@ -1,6 +1,6 @@
 // Model files, training on MPS labels and the FGN simulator: model round trips and refusals,
 // training that lowers its loss and resumes from a checkpoint, per-network evaluation, and FGN
-// rollouts on both backends (CPU and CUDA steps agree).
+// rollouts on both backends (CPU and CUDA steps agree, with and without the fused inference).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -161,11 +161,13 @@ TEST(FgnTraining, LowersTheLossAndResumesFromACheckpoint) {
 }
 
 // Runs the small scene with an FGN model for `steps` steps; returns the fluid positions by id.
-std::vector<Vec3> rollout(Backend backend, const nn::FgnModel& model, int steps) {
+std::vector<Vec3> rollout(Backend backend, const nn::FgnModel& model, int steps, bool fused = false) {
   const Scene scene = parse_scene(small_scene, "small scene");
   const HostParticles initial = build_particles(scene);
   Context ctx(backend);
   FgnSolver solver(ctx, scene, initial, model, "test model");
+  solver.set_fused_inference(fused);
+  EXPECT_EQ(solver.fused_inference(), fused && backend == Backend::cuda);
   for (int s = 0; s < steps; ++s) solver.step();
   const ParticleSet& ps = solver.particles();
   const auto x = ps.position.to_host();
@@ -199,11 +201,13 @@ TEST(FgnSolverCuda, StepsAgreeWithCpu) {
   const nn::FgnModel m = untrained_model(0.05f, 11);
   for (int steps : {1, 10}) {
     const auto a = rollout(Backend::cpu, m, steps);
-    const auto b = rollout(Backend::cuda, m, steps);
-    ASSERT_EQ(a.size(), b.size());
-    double worst = 0;
-    for (std::size_t i = 0; i < a.size(); ++i) worst = std::max(worst, static_cast<double>(norm(a[i] - b[i])));
-    EXPECT_LT(worst, 1e-5 * steps) << steps << " steps";
+    for (bool fused : {false, true}) {
+      const auto b = rollout(Backend::cuda, m, steps, fused);
+      ASSERT_EQ(a.size(), b.size());
+      double worst = 0;
+      for (std::size_t i = 0; i < a.size(); ++i) worst = std::max(worst, static_cast<double>(norm(a[i] - b[i])));
+      EXPECT_LT(worst, 1e-5 * steps) << steps << " steps, fused " << fused;
+    }
   }
 }
 

@@ -61,6 +61,11 @@ class FgnSolver {
   const LatticeConstants& lattice() const;
   const Aabb& domain() const;
 
+  // On the GPU, runs the advection and pressure nets through the fused inference kernels
+  // (fgn/nn/fused.hpp) where their configuration allows; off by default. No effect on the CPU.
+  void set_fused_inference(bool on);
+  bool fused_inference() const;
+
   void enable_timing(bool on);
   const StageTimer* timer() const;
   void reset_timing();
