@@ -4,6 +4,7 @@
 #include "fgn/detail/parallel.hpp"
 #include "fgn/detail/primitives.hpp"
 #include "fgn/error.hpp"
+#include "fgn/nn/ops.hpp"
 
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::MarkUsedOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::AdvectionNodesOp)
@@ -61,6 +62,11 @@ void GraphBuilder::finish_transpose(Context& ctx, NodeGraph& out) {
   const std::uint32_t E = out.num_edges;
   out.t_offsets.resize(std::size_t{out.num_nodes} + 1);
   out.t_edges.resize(E);
+  if (!ctx.is_cuda()) {
+    // The counting sort by source gives the stable sort's permutation and the offsets in one go.
+    nn::build_transpose(out.num_nodes, E, out.src.data(), out.t_offsets.data(), out.t_edges.data());
+    return;
+  }
   keys_sorted_.resize(E);
   ids_.resize(E);
   detail::parallel_for(ctx, E, g::IotaOp{ids_.data()});

@@ -48,8 +48,9 @@ struct NetRun {
   Buffer<float> scratch;  // the fused kernels' embeddings
   bool fused = false;     // node network on the GPU through nn::fused_node_forward
   NetRun(const nn::NetModel& m, MemorySpace s)
-      : model(m), net(m.config, s), params(s), cache(s), features(s), out(s), scratch(s),
-        in(ft::make_standardizer(m.input_mean, m.input_std)), outs(ft::make_standardizer(m.output_mean, m.output_std)) {
+      : model(m), net(m.config, s), params(s), cache(s), features(s), out(s),
+        in(ft::make_standardizer(m.input_mean, m.input_std)), outs(ft::make_standardizer(m.output_mean, m.output_std)),
+        scratch(s) {
     params.copy_from_host(m.parameters.data(), m.parameters.size());
   }
   void run(Context& ctx, const NodeGraph& g, std::uint32_t output_rows) {
@@ -62,7 +63,7 @@ struct NetRun {
       nn::fused_node_forward(ctx, model.config, net.layout(), params.data(), b, out, scratch);
       return;
     }
-    net.forward(ctx, params.data(), b, out, &cache);
+    net.infer(ctx, params.data(), b, out, cache);
   }
 };
 }  // namespace

@@ -130,21 +130,12 @@ void find_neighbors_async(Context& ctx, QueryPoints queries, float radius,
     return;
   }
   // CPU: the work is done by the time the call returns, so the list is sized exactly.
-  const unsigned long long total =
-      detail::cpu::count_neighbors(set, queries.points.data(), nq, queries.index_offset, r2, out.counts_.data());
+  const std::size_t total = detail::cpu::build_neighbors(set, queries.points.data(), nq, queries.index_offset, r2,
+                                                         out.counts_.data(), out.offsets_.data(), out.indices_);
   if (total > std::numeric_limits<std::uint32_t>::max())
     throw Error(detail::concat("neighbour list of ", total, " entries exceeds the 2^32-1 entries one list can hold (",
                                nq, " queries at radius ", radius, ")"));
-  out.entries_ = static_cast<std::size_t>(total);
-  out.indices_.resize(out.entries_);
-  std::uint32_t* off = out.offsets_.data();
-  std::uint32_t run = 0;
-  for (std::uint32_t i = 0; i < nq; ++i) {
-    off[i] = run;
-    run += out.counts_.data()[i];
-  }
-  off[nq] = run;
-  detail::cpu::fill_neighbors(set, queries.points.data(), nq, queries.index_offset, r2, off, out.indices_.data());
+  out.entries_ = total;
   out.pending_ = false;
 }
 

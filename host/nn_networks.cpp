@@ -2,11 +2,13 @@
 // the operations of nn/ops.hpp, so they run on either backend.
 #include "fgn/nn/networks.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
 #include "fgn/error.hpp"
 #include "fgn/nn/ops.hpp"
+#include "nn_cpu_kernels.hpp"
 
 namespace fgn::nn {
 
@@ -127,6 +129,108 @@ struct MlpPass {
 template <class T>
 void zero(Context& ctx, MatrixView<T> m) {
   if (m.size() > 0) detail::fill_bytes(m.data, ctx.space(), 0, m.size() * sizeof(T), ctx.stream());
+}
+
+// ----- inference on the CPU: every MLP row block by row block --------------------------------------
+// The same kernels in the same order as the layer-by-layer pass (so the same numbers to the last
+// bit), but each block of rows goes through all layers of an MLP (ReLU, residual add and the
+// kernel-weighted mean that feeds it included) while its activations are in cache; only the latent
+// states of all nodes are written out.
+
+// An MLP's layers packed for the CPU kernels.
+template <class T>
+struct PackedMlp {
+  std::vector<cpu::PackedWeights<T>> w;
+  std::vector<const T*> bias;
+  std::uint32_t ca = 0, cb = 0;  // the first layer's input: [a | b] with widths ca and cb (cb = 0: no b)
+  std::uint32_t widest = 0;      // the widest hidden layer
+  PackedMlp(const MlpLayout& l, const T* params) {
+    const std::size_t layers = l.sizes.size() - 1;
+    w.resize(layers);
+    for (std::size_t k = 0; k < layers; ++k) {
+      const auto in = static_cast<std::uint32_t>(l.sizes[k]), out = static_cast<std::uint32_t>(l.sizes[k + 1]);
+      w[k].pack(params + l.weight_offset[k], 1, in, in, out);
+      bias.push_back(params + l.bias_offset[k]);
+      if (k + 1 < layers) widest = std::max(widest, out);
+    }
+    ca = static_cast<std::uint32_t>(l.split > 0 ? l.split : l.sizes[0]);
+    cb = static_cast<std::uint32_t>(l.sizes[0]) - ca;
+  }
+  // Scratch of a block of `rows` rows: two buffers for the hidden layers.
+  std::size_t scratch_size(std::int64_t rows) const { return 2 * static_cast<std::size_t>(rows) * widest; }
+  // Rows [0, rows) of the MLP on [a | b] (row strides lda, ldb): the hidden layers (ReLU after each)
+  // into `scratch`, the last into y (+ residual).
+  void run(const T* a, std::size_t lda, const T* b, std::size_t ldb, T* y, std::size_t ldy, const T* residual,
+           std::size_t ldr, std::int64_t rows, T* scratch) const {
+    cpu::DenseArgs<T> args;
+    args.a = a;
+    args.lda = lda;
+    args.ca = ca;
+    args.b = b;
+    args.ldb = ldb;
+    args.cb = cb;
+    for (std::size_t k = 0; k < w.size(); ++k) {
+      const bool last = k + 1 == w.size();
+      args.w = &w[k];
+      args.bias = bias[k];
+      args.relu = !last;
+      args.residual = last ? residual : nullptr;
+      args.ldr = ldr;
+      args.y = last ? y : scratch + (k % 2) * static_cast<std::size_t>(rows) * widest;
+      args.ldy = last ? ldy : w[k].outputs;
+      cpu::dense_rows(args, 0, rows);
+      args.a = args.y;
+      args.lda = args.ldy;
+      args.ca = w[k].outputs;
+      args.b = nullptr;
+      args.cb = 0;
+    }
+  }
+};
+
+// f(begin, end, scratch) over blocks of rows [0, n) on the OpenMP threads, each thread with
+// `scratch_per_block` values of scratch.
+template <class T, class F>
+void cpu_blocks(std::int64_t n, std::int64_t block, std::size_t scratch_per_block, F f) {
+  const std::int64_t blocks = (n + block - 1) / block;
+#pragma omp parallel if (blocks > 1)
+  {
+    std::vector<T> scratch(scratch_per_block);
+#pragma omp for schedule(dynamic, 1)
+    for (std::int64_t k = 0; k < blocks; ++k) f(k * block, std::min(n, (k + 1) * block), scratch.data());
+  }
+}
+
+// The node network (see forward) on the CPU; h and h_next: num_nodes × latent, out: output_rows × outputs.
+template <class T>
+void node_infer_cpu(const NetworkConfig& c, const NetworkLayout& layout, const T* params, const GraphBatch<T>& batch,
+                    MatrixView<T> h, MatrixView<T> h_next, MatrixView<T> out) {
+  constexpr std::int64_t block = 64;
+  const GraphView& g = batch.graph;
+  const auto n = static_cast<std::int64_t>(g.num_dst);
+  const std::uint32_t L = h.cols;
+  const PackedMlp<T> enc(layout.encoder, params);
+  cpu_blocks<T>(n, block, enc.scratch_size(block), [&](std::int64_t r0, std::int64_t r1, T* scratch) {
+    const std::size_t fi = batch.features.cols;
+    enc.run(batch.features.data + r0 * fi, fi, nullptr, 0, h.data + r0 * L, L, nullptr, 0, r1 - r0, scratch);
+  });
+  for (int l = 0; l < c.layers; ++l) {
+    const PackedMlp<T> upd(layout.update[static_cast<std::size_t>(l)], params);
+    const std::size_t mean_size = static_cast<std::size_t>(block) * L;
+    cpu_blocks<T>(n, block, mean_size + upd.scratch_size(block), [&](std::int64_t r0, std::int64_t r1, T* scratch) {
+      // M over the block's rows (eq. 7), then h ← Φ([h, M]) (+ h).
+      T* m = scratch;
+      cpu::weighted_mean_rows<T>(g.offsets + r0, g.src, batch.edge_weight, h.data, L, m, L, nullptr, 0, r1 - r0);
+      const T* hr = h.data + r0 * L;
+      upd.run(hr, L, m, L, h_next.data + r0 * L, L, c.residual ? hr : nullptr, L, r1 - r0, scratch + mean_size);
+    });
+    std::swap(h, h_next);
+  }
+  const PackedMlp<T> dec(layout.decoder, params);
+  const std::uint32_t outs = out.cols;
+  cpu_blocks<T>(out.rows, block, dec.scratch_size(block), [&](std::int64_t r0, std::int64_t r1, T* scratch) {
+    dec.run(h.data + r0 * L, L, nullptr, 0, out.data + r0 * outs, outs, nullptr, 0, r1 - r0, scratch);
+  });
 }
 
 }  // namespace
@@ -260,6 +364,29 @@ void Network<T>::forward(Context& ctx, const T* params, const GraphBatch<T>& b, 
   const MatrixView<const T> u = dec.forward(ctx, slots, e, {});
   out.resize(n, outs);
   segment_sum_forward<T>(ctx, g, u, out.view());
+}
+
+template <class T>
+void Network<T>::infer(Context& ctx, const T* params, const GraphBatch<T>& b, Matrix<T>& out,
+                       NetworkCache<T>& cache) const {
+  if (ctx.is_cuda() || config_.kind != NetworkConfig::Kind::node) {
+    forward(ctx, params, b, out, &cache);
+    return;
+  }
+  const GraphView& g = b.graph;
+  const std::uint32_t n = g.num_dst;
+  FGN_EXPECTS(b.features.cols == static_cast<std::uint32_t>(config_.inputs), "network: ", b.features.cols,
+              " input features, the configuration has ", config_.inputs);
+  FGN_EXPECTS(b.features.rows == n && g.num_src == n && b.output_rows <= n,
+              "node network: features, graph nodes and output rows disagree");
+  FGN_EXPECTS(b.features.data != nullptr || b.features.size() == 0, "network: the features have no data");
+  FGN_EXPECTS(g.num_edges == 0 || (g.offsets && g.src && b.edge_weight), "node network: the graph has no edges' data");
+  Slots<T> slots{cache, space_};
+  const auto L = static_cast<std::uint32_t>(config_.latent);
+  Matrix<T>& h = slots.get(n, L);
+  Matrix<T>& h_next = slots.get(config_.layers > 0 ? n : 0, L);
+  out.resize(b.output_rows, static_cast<std::uint32_t>(config_.outputs));
+  node_infer_cpu<T>(config_, layout_, params, b, h.view(), h_next.view(), out.view());
 }
 
 template <class T>

@@ -13,8 +13,11 @@
 #include <type_traits>
 #include <vector>
 
+#include <omp.h>
+
 #include "fgn/detail/nn_ops_cuda.hpp"
 #include "fgn/error.hpp"
+#include "nn_cpu_kernels.hpp"
 
 namespace fgn::nn {
 
@@ -78,25 +81,44 @@ MatrixView<U> no_columns(std::uint32_t rows) {
 
 // ----- CPU implementations ------------------------------------------------------------------------
 
-// y = [a | b] wᵀ + bias (b may have no columns). Per output: Σ over k in increasing order, then + bias.
+// Rows [0, n) in blocks over the OpenMP threads (on one thread when `work`, the scalar operations,
+// is small): f(begin, end) per block. Static blocks for uniform rows, dynamic ones for rows of
+// varying cost (graph rows).
+template <class F>
+void cpu_row_blocks(std::int64_t n, std::int64_t work, bool dynamic, F f) {
+  constexpr std::int64_t block = 256;
+  const std::int64_t blocks = (n + block - 1) / block;
+  if (dynamic) {
+#pragma omp parallel for schedule(dynamic, 1) if (work > parallel_threshold)
+    for (std::int64_t k = 0; k < blocks; ++k) f(k * block, std::min(n, (k + 1) * block));
+  } else {
+#pragma omp parallel for schedule(static) if (work > parallel_threshold)
+    for (std::int64_t k = 0; k < blocks; ++k) f(k * block, std::min(n, (k + 1) * block));
+  }
+}
+
+// y = [a | b] wᵀ + bias (b may have no columns). Per output: Σ over k in increasing order, then + bias
+// (nn_cpu_kernels.hpp).
 template <class T>
 void cpu_linear_forward(MatrixView<const T> a, MatrixView<const T> b, MatrixView<const T> w, const T* bias,
                         MatrixView<T> y) {
   const std::uint32_t ca = a.cols, cb = b.cols, out = w.rows, in = ca + cb;
   const auto n = static_cast<std::int64_t>(y.rows);
-#pragma omp parallel for schedule(static) if (n * (in + 1) * out > parallel_threshold)
-  for (std::int64_t r = 0; r < n; ++r) {
-    const T* ar = a.data + static_cast<std::size_t>(r) * ca;
-    const T* br = b.data + static_cast<std::size_t>(r) * cb;
-    T* yr = y.data + static_cast<std::size_t>(r) * out;
-    for (std::uint32_t o = 0; o < out; ++o) {
-      const T* wr = w.data + static_cast<std::size_t>(o) * in;
-      T acc = 0;
-      for (std::uint32_t k = 0; k < ca; ++k) acc += ar[k] * wr[k];
-      for (std::uint32_t k = 0; k < cb; ++k) acc += br[k] * wr[ca + k];
-      yr[o] = bias ? acc + bias[o] : acc;
-    }
-  }
+  cpu::PackedWeights<T> pw;
+  pw.pack(w.data, 1, in, in, out);
+  cpu::DenseArgs<T> args;
+  args.a = a.data;
+  args.lda = ca;
+  args.ca = ca;
+  args.b = b.data;
+  args.ldb = cb;
+  args.cb = cb;
+  args.w = &pw;
+  args.bias = bias;
+  args.y = y.data;
+  args.ldy = out;
+  cpu_row_blocks(n, n * (in + 1) * out, false,
+                 [&](std::int64_t r0, std::int64_t r1) { cpu::dense_rows(args, r0, r1); });
 }
 
 // The rows [0, n) cut into at most 64 chunks of equal length: a fixed partition for the reductions.
@@ -114,23 +136,21 @@ void cpu_linear_backward(Context& ctx, MatrixView<const T> a, MatrixView<const T
                          MatrixView<const T> dy, MatrixView<T> da, MatrixView<T> db, MatrixView<T> dw, T* dbias) {
   const std::uint32_t ca = a.cols, cb = b.cols, out = w.rows, in = ca + cb;
   const auto n = static_cast<std::int64_t>(dy.rows);
-  if (da.data || db.data) {
-#pragma omp parallel for schedule(static) if (n * in * out > parallel_threshold)
-    for (std::int64_t r = 0; r < n; ++r) {
-      const T* dyr = dy.data + static_cast<std::size_t>(r) * out;
-      T* dar = da.data ? da.data + static_cast<std::size_t>(r) * ca : nullptr;
-      T* dbr = db.data ? db.data + static_cast<std::size_t>(r) * cb : nullptr;
-      if (dar) std::fill(dar, dar + ca, T(0));
-      if (dbr) std::fill(dbr, dbr + cb, T(0));
-      for (std::uint32_t o = 0; o < out; ++o) {
-        const T d = dyr[o];
-        const T* wr = w.data + static_cast<std::size_t>(o) * in;
-        if (dar)
-          for (std::uint32_t k = 0; k < ca; ++k) dar[k] += d * wr[k];
-        if (dbr)
-          for (std::uint32_t k = 0; k < cb; ++k) dbr[k] += d * wr[ca + k];
-      }
-    }
+  // da = dy w_a and db = dy w_b: dense layers from dy with the columns of w as their weights.
+  for (const bool first : {true, false}) {
+    MatrixView<T> d = first ? da : db;
+    const std::uint32_t cols = first ? ca : cb;
+    if (!d.data || n == 0) continue;
+    cpu::PackedWeights<T> pw;
+    pw.pack(w.data + (first ? 0 : ca), in, 1, out, cols);
+    cpu::DenseArgs<T> args;
+    args.a = dy.data;
+    args.lda = out;
+    args.ca = out;
+    args.w = &pw;
+    args.y = d.data;
+    args.ldy = cols;
+    cpu_row_blocks(n, n * in * out, false, [&](std::int64_t r0, std::int64_t r1) { cpu::dense_rows(args, r0, r1); });
   }
   // dw and dbias as one product dyᵀ [a | b | 1]: per chunk of rows a partial out × cols sum in double,
   // then the partials added in chunk order.
@@ -186,23 +206,9 @@ template <class T>
 void cpu_weighted_mean_forward(const GraphView& g, const T* w, MatrixView<const T> x, MatrixView<T> m, T* wsum) {
   const std::uint32_t c = x.cols;
   const auto rows = static_cast<std::int64_t>(g.num_dst);
-#pragma omp parallel for schedule(dynamic, 256) if ((rows + g.num_edges) * (c + 1) > parallel_threshold)
-  for (std::int64_t i = 0; i < rows; ++i) {
-    const std::uint32_t begin = g.offsets[i], end = g.offsets[i + 1];
-    T ws = 0;
-    for (std::uint32_t e = begin; e < end; ++e) ws += w[e];
-    if (wsum) wsum[i] = ws;
-    if (!m.data) continue;
-    T* mi = m.data + static_cast<std::size_t>(i) * c;
-    std::fill(mi, mi + c, T(0));
-    if (ws == T(0)) continue;
-    for (std::uint32_t e = begin; e < end; ++e) {
-      const T we = w[e];
-      const T* xs = x.data + static_cast<std::size_t>(g.src[e]) * c;
-      for (std::uint32_t k = 0; k < c; ++k) mi[k] += we * xs[k];
-    }
-    for (std::uint32_t k = 0; k < c; ++k) mi[k] /= ws;
-  }
+  cpu_row_blocks(rows, (rows + g.num_edges) * (c + 1), true, [&](std::int64_t r0, std::int64_t r1) {
+    cpu::weighted_mean_rows(g.offsets, g.src, w, x.data, c, m.data, c, wsum, r0, r1);
+  });
 }
 
 // For each row j of `out` (c columns): acc = Σ over its list of coef(e) · in[row(e)], then out[j] += acc.
@@ -530,15 +536,9 @@ void segment_sum_forward(Context& ctx, const GraphView& g, MatrixView<const T> x
   }
   const std::uint32_t c = x.cols;
   const auto rows = static_cast<std::int64_t>(g.num_dst);
-#pragma omp parallel for schedule(dynamic, 256) if ((rows + g.num_edges) * c > parallel_threshold)
-  for (std::int64_t i = 0; i < rows; ++i) {
-    T* yi = y.data + static_cast<std::size_t>(i) * c;
-    std::fill(yi, yi + c, T(0));
-    for (std::uint32_t e = g.offsets[i], end = g.offsets[i + 1]; e < end; ++e) {
-      const T* xe = x.data + static_cast<std::size_t>(e) * c;
-      for (std::uint32_t k = 0; k < c; ++k) yi[k] += xe[k];
-    }
-  }
+  cpu_row_blocks(rows, (rows + g.num_edges) * c, true, [&](std::int64_t r0, std::int64_t r1) {
+    cpu::segment_sum_rows(g.offsets, x.data, c, y.data, r0, r1);
+  });
 }
 
 template <class T>
@@ -604,16 +604,46 @@ void build_transpose(std::uint32_t num_src, std::uint32_t num_edges, const std::
   FGN_EXPECTS(t_offsets != nullptr, "nn::build_transpose: t_offsets is null");
   FGN_EXPECTS(num_edges == 0 || (src && t_edges), "nn::build_transpose: src or t_edges is null");
   // A counting sort of the edges by source; visiting edges in increasing order keeps each source's
-  // edges in increasing order.
-  std::fill(t_offsets, t_offsets + num_src + 1, 0u);
-  for (std::uint32_t e = 0; e < num_edges; ++e) {
-    FGN_EXPECTS(src[e] < num_src, "nn::build_transpose: edge ", e, " has source ", src[e], " but there are ", num_src,
-                " sources");
-    ++t_offsets[src[e] + 1];
+  // edges in increasing order. The edges are cut into slices, each counted and placed in order by
+  // one thread, a source's edges laid out slice by slice: the same order on any number of threads.
+  const int slices = static_cast<int>(
+      std::clamp<std::int64_t>(num_edges / 65536, 1, static_cast<std::int64_t>(omp_get_max_threads())));
+  const std::uint32_t slice = static_cast<std::uint32_t>((std::uint64_t{num_edges} + slices - 1) / slices);
+  std::vector<std::uint32_t> cursor(static_cast<std::size_t>(slices) * num_src, 0u);
+  std::uint32_t first_bad = num_edges;
+#pragma omp parallel for schedule(static, 1) num_threads(slices) reduction(min : first_bad)
+  for (int t = 0; t < slices; ++t) {
+    const std::uint32_t begin = std::min(num_edges, static_cast<std::uint32_t>(t) * slice),
+                        end = std::min(num_edges, begin + slice);
+    std::uint32_t* count = cursor.data() + static_cast<std::size_t>(t) * num_src;
+    for (std::uint32_t e = begin; e < end; ++e) {
+      if (src[e] >= num_src) {
+        first_bad = std::min(first_bad, e);
+        break;
+      }
+      ++count[src[e]];
+    }
   }
-  for (std::uint32_t j = 0; j < num_src; ++j) t_offsets[j + 1] += t_offsets[j];
-  std::vector<std::uint32_t> cursor(t_offsets, t_offsets + num_src);
-  for (std::uint32_t e = 0; e < num_edges; ++e) t_edges[cursor[src[e]]++] = e;
+  FGN_EXPECTS(first_bad == num_edges, "nn::build_transpose: edge ", first_bad, " has source ",
+              first_bad < num_edges ? src[first_bad] : 0u, " but there are ", num_src, " sources");
+  std::uint32_t run = 0;
+  for (std::uint32_t j = 0; j < num_src; ++j) {
+    t_offsets[j] = run;
+    for (int t = 0; t < slices; ++t) {
+      std::uint32_t& c = cursor[static_cast<std::size_t>(t) * num_src + j];
+      const std::uint32_t count = c;
+      c = run;
+      run += count;
+    }
+  }
+  t_offsets[num_src] = run;
+#pragma omp parallel for schedule(static, 1) num_threads(slices)
+  for (int t = 0; t < slices; ++t) {
+    const std::uint32_t begin = std::min(num_edges, static_cast<std::uint32_t>(t) * slice),
+                        end = std::min(num_edges, begin + slice);
+    std::uint32_t* at = cursor.data() + static_cast<std::size_t>(t) * num_src;
+    for (std::uint32_t e = begin; e < end; ++e) t_edges[at[src[e]]++] = e;
+  }
 }
 
 // ----- instantiations -------------------------------------------------------------------------------

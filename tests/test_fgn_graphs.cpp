@@ -1,6 +1,6 @@
 // The FGN graphs against brute force: graph 1 (advection), the close pairs (collision) and graph 2
 // (pressure) hold exactly the pairs within their cutoffs, with the MPS kernel weights, consistent
-// node maps and transposes; CPU and CUDA build identical graphs.
+// node maps and transposes; CPU and CUDA build identical graphs; the CPU sort primitive is a stable sort.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -10,6 +10,7 @@
 #include <tuple>
 
 #include "fgn/detail/mps_kernels.hpp"
+#include "fgn/detail/primitives.hpp"
 #include "fgn/fgn_graphs.hpp"
 #include "test_util.hpp"
 
@@ -172,6 +173,31 @@ TEST(FgnGraphs, GraphsHoldExactlyThePairsWithinTheirCutoffs) {
         expect2.insert({i, j});
   EXPECT_EQ(particle_pairs(b.prs), expect2);
   EXPECT_EQ(b.prs.centres, b.prs.nodes);
+}
+
+// The CPU twin of the GPU's radix sort: the stable sort by key, for keys of one or two digit passes
+// and inputs long enough for several threads.
+TEST(FgnGraphs, CpuSortPairsIsTheStableSort) {
+  Context ctx(Backend::cpu);
+  for (const int bits : {1, 9, 16, 17, 24, 32}) {
+    for (const std::size_t n : {std::size_t{1}, std::size_t{1000}, std::size_t{300000}}) {
+      SCOPED_TRACE(::testing::Message() << bits << " key bits, " << n << " pairs");
+      std::mt19937 rng(static_cast<unsigned>(bits * 7 + n));
+      const std::uint32_t top = bits == 32 ? ~0u : (1u << bits) - 1u;
+      // Few distinct keys as well as many, so that equal keys are common.
+      std::uniform_int_distribution<std::uint32_t> key(0, n > 1000 ? top : std::min(top, 50u));
+      std::vector<std::uint32_t> keys(n), values(n), keys_out(n), values_out(n);
+      for (std::size_t i = 0; i < n; ++i) {
+        keys[i] = key(rng);
+        values[i] = static_cast<std::uint32_t>(i);
+      }
+      detail::sort_pairs(ctx, keys.data(), keys_out.data(), values.data(), values_out.data(), n, bits);
+      std::vector<std::uint32_t> order(values);
+      std::stable_sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return keys[a] < keys[b]; });
+      EXPECT_EQ(values_out, order);
+      for (std::size_t i = 0; i < n; ++i) ASSERT_EQ(keys_out[i], keys[order[i]]) << i;
+    }
+  }
 }
 
 TEST(FgnGraphsCuda, IdenticalToCpu) {

@@ -1,10 +1,12 @@
-// Neighbour search: against an O(N²) brute force (exact equality of neighbour sets), CPU against CUDA
-// (identical lists, entry for entry), and the edge cases of the grid.
+// Neighbour search: against an O(N²) brute force (exact equality of neighbour sets), the CPU list
+// against the shared walk with every instruction set and CPU against CUDA (identical lists, entry for
+// entry), and the edge cases of the grid.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <limits>
 
+#include "cpu_isa.hpp"
 #include "fgn/context.hpp"
 #include "fgn/error.hpp"
 #include "fgn/neighbor_search.hpp"
@@ -386,6 +388,52 @@ TEST(NeighborSearch, StencilCellWalkEqualsTheRowWalk) {
                                                 [&](std::uint32_t j, const Float4&) { cells.push_back(j); });
     ASSERT_EQ(cells, rows) << "point " << i;
   }
+}
+
+}  // namespace
+}  // namespace fgn
+
+namespace fgn {
+namespace {
+
+// The CPU list, built with every instruction set its walk is compiled for, holds exactly the shared
+// walk's entries in the shared walk's order (so the CUDA list, built by that walk, is the same): two
+// grids, points outside the grid, coincident and non-finite points, enough queries for several
+// threads and rows that end at any offset within a vector.
+TEST(NeighborSearch, CpuListIsTheSharedWalkWithEveryInstructionSet) {
+  auto pts = test::random_points(20000, {-0.2f, -0.2f, -0.2f}, {1.2f, 1.2f, 1.2f}, 12);
+  pts[5] = pts[4];
+  pts[9] = {std::numeric_limits<float>::quiet_NaN(), 0.5f, 0.5f};
+  pts[7009] = {0.5f, std::numeric_limits<float>::infinity(), 0.5f};
+  const std::vector<Vec3> first(pts.begin(), pts.begin() + 7000), second(pts.begin() + 7000, pts.end());
+  Context ctx(Backend::cpu);
+  auto a = Buffer<Vec3>::from_host(first, ctx.space()), b = Buffer<Vec3>::from_host(second, ctx.space());
+  const float radius = 0.07f;
+  const GridSpec spec = make_grid({0, 0, 0}, {1, 1, 1}, 0.1f);
+  CellGrid ga(ctx.space(), spec), gb(ctx.space(), spec);
+  ga.bin_async(ctx, a.view(), 0);
+  gb.bin_async(ctx, b.view(), 7000);
+  detail::GridSetView set;
+  set.grids[set.count++] = ga.view();
+  set.grids[set.count++] = gb.view();
+  Rows expect(second.size());
+  for (std::size_t i = 0; i < second.size(); ++i)
+    detail::for_each_neighbor(set, second[i], static_cast<std::uint32_t>(7000 + i), radius * radius,
+                              [&](std::uint32_t j, const Float4&) { expect[i].push_back(j); });
+  std::size_t total = 0;
+  for (const auto& r : expect) total += r.size();
+  EXPECT_GT(total, 50000u);
+  const detail::cpu::Isa best = detail::cpu::best_isa();
+  for (int isa = 0; isa <= static_cast<int>(best); ++isa) {
+    detail::cpu::cap_isa(static_cast<detail::cpu::Isa>(isa));
+    NeighborList list(ctx.space());
+    for (int run = 0; run < 2; ++run) {  // the second search reuses the list's memory
+      find_neighbors(ctx, {b.view(), 7000}, radius, {&ga, &gb}, list);
+      EXPECT_EQ(list.rows_to_host(), expect) << to_string(static_cast<detail::cpu::Isa>(isa)) << ", run " << run;
+      EXPECT_EQ(list.num_entries(), total);
+    }
+  }
+  detail::cpu::cap_isa(best);
 }
 
 }  // namespace

@@ -1,13 +1,15 @@
 // The node- and edge-focused networks: whole-network gradients against central finite differences
-// (double precision, CPU), permutation equivariance, a small learning problem whose loss must fall,
-// and CUDA against CPU.
+// (double precision, CPU), permutation equivariance, inference against forward, a small learning
+// problem whose loss must fall, and CUDA against CPU.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 #include <random>
 
+#include "cpu_isa.hpp"
 #include "fgn/nn/networks.hpp"
 #include "fgn/nn/ops.hpp"
 #include "test_util.hpp"
@@ -265,6 +267,61 @@ void learning_problem(Backend backend, int steps, double factor) {
     last = l;
   }
   EXPECT_LT(last, first / factor) << "loss " << first << " -> " << last;
+}
+
+// infer gives forward's output to the last bit (it runs the same kernels in the same order, row block
+// by row block), with every instruction set the CPU kernels are built for, in float and in double.
+template <class T>
+void expect_infer_is_forward(const NetworkConfig& config, std::uint32_t n, std::uint32_t output_rows) {
+  const TestGraph g = random_graph(n, 9, 17);
+  const bool node = config.kind == NetworkConfig::Kind::node;
+  const std::size_t rows = node ? g.n : g.src.size();
+  std::mt19937 rng(5);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  std::vector<T> feat(rows * static_cast<std::size_t>(config.inputs));
+  for (T& x : feat) x = static_cast<T>(nd(rng));
+  const std::vector<T> weight(g.weight.begin(), g.weight.end());
+  const auto pf = initial_parameters(config, 9);
+  const std::vector<T> params(pf.begin(), pf.end());
+  GraphBatch<T> b;
+  b.graph = g.view();
+  b.edge_weight = weight.data();
+  b.features = {feat.data(), static_cast<std::uint32_t>(rows), static_cast<std::uint32_t>(config.inputs)};
+  b.output_rows = node ? output_rows : g.n;
+  Network<T> net(config, MemorySpace::host);
+  Context ctx(Backend::cpu);
+  const fgn::detail::cpu::Isa best = fgn::detail::cpu::best_isa();
+  for (int isa = 0; isa <= static_cast<int>(best); ++isa) {
+    fgn::detail::cpu::cap_isa(static_cast<fgn::detail::cpu::Isa>(isa));
+    NetworkCache<T> cache(MemorySpace::host), scratch(MemorySpace::host);
+    Matrix<T> out(MemorySpace::host), inferred(MemorySpace::host);
+    net.forward(ctx, params.data(), b, out, &cache);
+    for (int run = 0; run < 2; ++run) {  // the second run reuses the scratch
+      net.infer(ctx, params.data(), b, inferred, scratch);
+      ASSERT_EQ(inferred.rows(), out.rows());
+      ASSERT_EQ(inferred.cols(), out.cols());
+      EXPECT_EQ(std::memcmp(inferred.data(), out.data(), out.size() * sizeof(T)), 0)
+          << to_string(static_cast<fgn::detail::cpu::Isa>(isa)) << ", run " << run;
+    }
+  }
+  fgn::detail::cpu::cap_isa(best);
+}
+
+TEST(NnNetworks, InferIsForwardBitForBit) {
+  for (const bool residual : {true, false}) {
+    for (const int layers : {0, 1, 2}) {
+      SCOPED_TRACE(::testing::Message() << layers << " layers, residual " << residual);
+      NetworkConfig c = small_config(NetworkConfig::Kind::node, layers, residual);
+      expect_infer_is_forward<double>(c, 300, 217);
+      c.latent = 64;
+      c.encoder_hidden = {32};
+      c.update_hidden = {32};
+      c.decoder_hidden = {32};
+      expect_infer_is_forward<float>(c, 1000, 1000);
+      expect_infer_is_forward<double>(c, 200, 131);
+    }
+  }
+  expect_infer_is_forward<float>(small_config(NetworkConfig::Kind::edge, 2, true), 300, 0);
 }
 
 TEST(NnNetworks, LearnsAKernelWeightedMeanOnTheCpu) { learning_problem(Backend::cpu, 400, 10.0); }

@@ -1,6 +1,8 @@
 // Graph-network operations (fgn/nn/ops.hpp).
 // CPU, double: every backward against central finite differences; forwards against reference loops;
 // += and = semantics, null outputs, zero sizes, shape errors; Adam against a hand-computed sequence.
+// CPU vector kernels (float and double): the scalar loops' numbers to the last bit with every
+// instruction set.
 // CUDA: float results against the CPU's float results, bit-identical reruns, the same semantics, and
 // double rejected.
 #include <gtest/gtest.h>
@@ -15,6 +17,7 @@
 #include <utility>
 #include <vector>
 
+#include "cpu_isa.hpp"
 #include "fgn/buffer.hpp"
 #include "fgn/context.hpp"
 #include "fgn/error.hpp"
@@ -493,6 +496,140 @@ TEST(NnOps, BuildTransposeListsEdgesBySourceInOrder) {
   build_transpose(3, 0, nullptr, t_offsets.data(), nullptr);
   EXPECT_EQ(t_offsets[0], 0u);
   EXPECT_EQ(t_offsets[3], 0u);
+}
+
+// Many edges (more than one thread's share) against the counting sort written out serially.
+TEST(NnOps, BuildTransposeOfALargeGraphIsTheStableCountingSort) {
+  const u32 num_src = 5000, num_edges = 300000;
+  std::mt19937 rng(91);
+  std::uniform_int_distribution<u32> from(0, num_src - 1);
+  std::vector<u32> src(num_edges);
+  for (u32& s : src) s = from(rng);
+  std::vector<u32> t_offsets(num_src + 1), t_edges(num_edges), ref_offsets(num_src + 1, 0), ref_edges;
+  build_transpose(num_src, num_edges, src.data(), t_offsets.data(), t_edges.data());
+  std::vector<std::vector<u32>> by_source(num_src);
+  for (u32 e = 0; e < num_edges; ++e) by_source[src[e]].push_back(e);
+  for (u32 j = 0; j < num_src; ++j) {
+    ref_offsets[j + 1] = ref_offsets[j] + static_cast<u32>(by_source[j].size());
+    ref_edges.insert(ref_edges.end(), by_source[j].begin(), by_source[j].end());
+  }
+  EXPECT_EQ(t_offsets, ref_offsets);
+  EXPECT_EQ(t_edges, ref_edges);
+  src[200000] = num_src;
+  EXPECT_THROW(build_transpose(num_src, num_edges, src.data(), t_offsets.data(), t_edges.data()), Error);
+}
+
+// ----- CPU: the vector kernels -------------------------------------------------------------------------
+
+// Runs `compute` with every instruction set the CPU kernels are built for (that this CPU has) and
+// expects each to give the generic one's results to the last bit.
+template <class T>
+void expect_same_with_every_isa(const std::string& what, const std::function<std::vector<T>()>& compute) {
+  const fgn::detail::cpu::Isa best = fgn::detail::cpu::best_isa();
+  fgn::detail::cpu::cap_isa(fgn::detail::cpu::Isa::generic);
+  const std::vector<T> generic = compute();
+  for (int isa = 1; isa <= static_cast<int>(best); ++isa) {
+    fgn::detail::cpu::cap_isa(static_cast<fgn::detail::cpu::Isa>(isa));
+    expect_bitwise(compute(), generic, what + " with " + to_string(static_cast<fgn::detail::cpu::Isa>(isa)));
+  }
+  fgn::detail::cpu::cap_isa(best);
+}
+
+// The dense layers give the scalar loop's numbers to the last bit (products and sums rounded one by
+// one, the input width summed in increasing order from 0, the bias added last), whatever the
+// instruction set; odd widths exercise the partial vectors and tiles.
+template <class T>
+void check_dense_kernels() {
+  Context ctx(Backend::cpu);
+  struct Shape {
+    u32 n, ca, cb, out;
+  };
+  for (const Shape s : {Shape{37, 13, 0, 19}, Shape{70, 64, 64, 32}, Shape{9, 5, 0, 64}, Shape{101, 32, 0, 3},
+                        Shape{3, 7, 2, 1}, Shape{300, 1, 1, 17}}) {
+    SCOPED_TRACE(::testing::Message() << s.n << " rows, " << s.ca << " + " << s.cb << " -> " << s.out);
+    const u32 in = s.ca + s.cb;
+    const std::vector<T> a = cast<T>(random_values(std::size_t{s.n} * s.ca, 1)),
+                         b = cast<T>(random_values(std::size_t{s.n} * s.cb, 2)),
+                         w = cast<T>(random_values(std::size_t{s.out} * in, 3)), bias = cast<T>(random_values(s.out, 4)),
+                         dy = cast<T>(random_values(std::size_t{s.n} * s.out, 5));
+    std::vector<T> ref(std::size_t{s.n} * s.out), ref_da(std::size_t{s.n} * s.ca), ref_db(std::size_t{s.n} * s.cb);
+    for (u32 r = 0; r < s.n; ++r) {
+      for (u32 o = 0; o < s.out; ++o) {
+        T acc = 0;
+        for (u32 k = 0; k < s.ca; ++k) acc += a[std::size_t{r} * s.ca + k] * w[std::size_t{o} * in + k];
+        for (u32 k = 0; k < s.cb; ++k) acc += b[std::size_t{r} * s.cb + k] * w[std::size_t{o} * in + s.ca + k];
+        ref[std::size_t{r} * s.out + o] = acc + bias[o];
+      }
+      for (u32 k = 0; k < in; ++k) {
+        T acc = 0;
+        for (u32 o = 0; o < s.out; ++o) acc += dy[std::size_t{r} * s.out + o] * w[std::size_t{o} * in + k];
+        (k < s.ca ? ref_da[std::size_t{r} * s.ca + k] : ref_db[std::size_t{r} * s.cb + k - s.ca]) = acc;
+      }
+    }
+    expect_same_with_every_isa<T>("linear2_forward", [&] {
+      std::vector<T> y(ref.size());
+      linear2_forward<T>(ctx, cv(a, s.n, s.ca), cv(b, s.n, s.cb), cv(w, s.out, in), bias.data(), mv(y, s.n, s.out));
+      expect_bitwise(y, ref, "linear2_forward against the scalar loop");
+      return y;
+    });
+    expect_same_with_every_isa<T>("linear2_backward", [&] {
+      std::vector<T> da(ref_da.size()), db(ref_db.size());
+      linear2_backward<T>(ctx, cv(a, s.n, s.ca), cv(b, s.n, s.cb), cv(w, s.out, in), cv(dy, s.n, s.out),
+                          mv(da, s.n, s.ca), mv(db, s.n, s.cb), {}, nullptr);
+      expect_bitwise(da, ref_da, "da against the scalar loop");
+      expect_bitwise(db, ref_db, "db against the scalar loop");
+      da.insert(da.end(), db.begin(), db.end());
+      return da;
+    });
+  }
+}
+
+TEST(NnOps, DenseKernelsAreTheScalarLoopWithEveryInstructionSet) {
+  check_dense_kernels<float>();
+  check_dense_kernels<double>();
+}
+
+template <class T>
+void check_graph_kernels() {
+  Context ctx(Backend::cpu);
+  for (const TestGraph& g : {small_graph(), random_graph(700, 500, 480, 30, 85)}) {
+    for (const u32 c : {1u, 5u, 37u, 64u, 130u}) {
+      SCOPED_TRACE(::testing::Message() << g.num_dst << " rows, " << c << " columns");
+      const std::vector<T> w = cast<T>(edge_weights(g, 86, 5)), x = cast<T>(random_values(std::size_t{g.num_src} * c, 87)),
+                           xe = cast<T>(random_values(std::size_t{g.num_edges()} * c, 88));
+      std::vector<T> ref_m(std::size_t{g.num_dst} * c, T(0)), ref_s(std::size_t{g.num_dst} * c, T(0));
+      for (u32 i = 0; i < g.num_dst; ++i) {
+        T ws = 0;
+        for (u32 e = g.offsets[i]; e < g.offsets[i + 1]; ++e) ws += w[e];
+        for (u32 k = 0; k < c; ++k) {
+          T acc = 0, sum = 0;
+          for (u32 e = g.offsets[i]; e < g.offsets[i + 1]; ++e) {
+            acc += w[e] * x[std::size_t{g.src[e]} * c + k];
+            sum += xe[std::size_t{e} * c + k];
+          }
+          ref_m[std::size_t{i} * c + k] = ws == T(0) ? T(0) : acc / ws;
+          ref_s[std::size_t{i} * c + k] = sum;
+        }
+      }
+      expect_same_with_every_isa<T>("weighted_mean_forward", [&] {
+        std::vector<T> m(ref_m.size()), wsum(g.num_dst);
+        weighted_mean_forward<T>(ctx, g.view(), w.data(), cv(x, g.num_src, c), mv(m, g.num_dst, c), wsum.data());
+        expect_bitwise(m, ref_m, "weighted mean against the scalar loop");
+        return m;
+      });
+      expect_same_with_every_isa<T>("segment_sum_forward", [&] {
+        std::vector<T> y(ref_s.size());
+        segment_sum_forward<T>(ctx, g.view(), cv(xe, g.num_edges(), c), mv(y, g.num_dst, c));
+        expect_bitwise(y, ref_s, "segment sum against the scalar loop");
+        return y;
+      });
+    }
+  }
+}
+
+TEST(NnOps, GraphKernelsAreTheScalarLoopWithEveryInstructionSet) {
+  check_graph_kernels<float>();
+  check_graph_kernels<double>();
 }
 
 // ----- CPU: semantics ----------------------------------------------------------------------------------

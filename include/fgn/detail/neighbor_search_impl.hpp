@@ -1,8 +1,10 @@
 // Backend entry points of the neighbour search (host/neighbor_search_cpu.cpp, cuda/neighbor_search_cuda.cu).
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 
+#include "fgn/buffer.hpp"
 #include "fgn/context.hpp"
 #include "fgn/detail/grid.hpp"
 #include "fgn/vec3.hpp"
@@ -20,11 +22,10 @@ struct BinArrays {
 
 namespace cpu {
 void bin_points(const GridSpec& spec, const Vec3* points, std::uint32_t n, std::uint32_t index_offset, BinArrays a);
-// counts[i] = number of neighbours of query i; returns their sum.
-unsigned long long count_neighbors(const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset,
-                                   float r2, std::uint32_t* counts);
-void fill_neighbors(const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset, float r2,
-                    const std::uint32_t* offsets, std::uint32_t* indices);
+// counts, offsets (nq + 1) and the entries in one walk per query; `indices` is resized to the
+// entries (growing as needed). Returns their number; offsets saturate at 2^32 − 1 beyond that.
+std::size_t build_neighbors(const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset, float r2,
+                            std::uint32_t* counts, std::uint32_t* offsets, Buffer<std::uint32_t>& indices);
 }  // namespace cpu
 
 namespace cuda {

@@ -1,4 +1,4 @@
-// Device-wide primitives with a CPU twin (CUB on the GPU, sequential loops on the CPU).
+// Device-wide primitives with a CPU twin (CUB on the GPU, loops on the CPU).
 #pragma once
 
 #include <cstddef>

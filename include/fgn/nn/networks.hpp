@@ -104,6 +104,11 @@ class Network {
   // parameter_count values in the context's memory space. With a cache, keeps what backward needs.
   void forward(Context& ctx, const T* params, const GraphBatch<T>& batch, Matrix<T>& out,
                NetworkCache<T>* cache) const;
+  // The same output as forward, bit for bit, for inference only: `cache` serves as scratch and holds
+  // nothing backward could use. On the CPU, each MLP of the node network runs block of rows by block
+  // of rows with its activations kept in cache (ReLU, residual add and the kernel-weighted mean that
+  // feeds it done in the same pass); otherwise this is forward.
+  void infer(Context& ctx, const T* params, const GraphBatch<T>& batch, Matrix<T>& out, NetworkCache<T>& cache) const;
   // Accumulates (+=) the gradient of the loss with respect to the parameters into `grad`, given the
   // gradient `dout` of the loss with respect to forward's output.
   // (The cache also serves as the backward's scratch space.)
