@@ -3,8 +3,9 @@
 // A CellGrid bins one point set: cell keys, a stable sort by key (CUB radix sort on the GPU, a
 // counting sort on the CPU — the same permutation), and the first point of every cell. Static sets
 // (walls) are binned once and reused; moving sets are binned again each step. find_neighbors then
-// builds an exact compressed-sparse-row list by count → scan → fill: no cap per particle, nothing
-// truncated. Rows follow the query order, entries are global particle indices.
+// builds an exact compressed-sparse-row list, by count → scan → fill on the GPU and in one walk on
+// the CPU (blocks of queries appended in order): no cap per particle, nothing truncated. Rows follow
+// the query order, entries are global particle indices.
 #pragma once
 
 #include <cstddef>
