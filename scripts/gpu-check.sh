@@ -74,10 +74,10 @@ fi
 
 if has fgnbench; then
   # FGN step time with the paper's architecture (untrained weights: the cost does not depend on them).
-  step bench_fgn 240 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --steps 100 --warmup 10 \
+  step bench_fgn 240 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused --steps 100 --warmup 10 \
     --scenes scenes/dam_collapse_4k.json,scenes/dam_collapse_30k.json,scenes/dam_collapse_200k.json,scenes/dam_collapse_1m.json \
     --json "$work/bench_fgn.json"
-  grep -E '^\| dam|^\| scene' "$work/bench.txt" | tail -5 | tee -a "$summary"
+  grep -E '^\| dam|^\| scene' "$work/bench.txt" | tail -9 | tee -a "$summary"
 fi
 
 if has train; then
