@@ -432,8 +432,13 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
     std::shuffle(order.begin(), order.end(), rng);
     if (st.max_frames > 0 && order.size() > st.max_frames) order.resize(st.max_frames);
     double sum = 0;
-    for (std::size_t i : order) sum += tr.step(train_frames[i].first, train_frames[i].second, true,
-                                               static_cast<float>(lr), ++t);
+    const std::size_t per_epoch = order.size();
+    const std::size_t total = per_epoch * static_cast<std::size_t>(st.epochs - start_epoch + 1);
+    std::size_t done = per_epoch * static_cast<std::size_t>(epoch - start_epoch);
+    for (std::size_t i : order) {
+      sum += tr.step(train_frames[i].first, train_frames[i].second, true, static_cast<float>(lr), ++t);
+      if (st.on_step) st.on_step(++done, total);
+    }
     const auto t1 = std::chrono::steady_clock::now();
     double held = 0;
     for (const auto& [k, f] : held_frames) held += tr.step(k, f, false, 0.f, t);

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "cli/commands.hpp"
+#include "cli/progress.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/build_info.hpp"
 #include "fgn/context.hpp"
@@ -79,7 +80,13 @@ int run_train(const TrainCommand& c) {
     st.checkpoint = c.checkpoint.empty() ? c.out + "." + nn::to_string(role) + ".ckpt" : c.checkpoint;
     st.resume = c.resume;
     const char* name = nn::to_string(role);
+    std::unique_ptr<Progress> progress;
+    st.on_step = [&](std::size_t done, std::size_t total) {
+      if (!progress) progress = std::make_unique<Progress>(std::string(name) + " step", static_cast<std::int64_t>(total), c.quiet);
+      progress->update(static_cast<std::int64_t>(done), "");
+    };
     nn::NetModel net = train_network(ctx, data, st, [&](const EpochReport& r) {
+      if (progress) progress->finish();
       if (!c.quiet)
         std::fprintf(stderr, "%-9s epoch %2d/%d  train %.4e  held out %.4e  lr %.2e  %.1f s (%.2f ms/step)\n", name,
                      r.epoch, st.epochs, r.train_loss, r.holdout_loss, r.learning_rate, r.seconds, r.ms_per_step);

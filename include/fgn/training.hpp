@@ -29,6 +29,8 @@ struct TrainSettings {
   std::string checkpoint;         // written after every epoch (empty: none)
   bool resume = false;            // continue from `checkpoint`
   bool quiet = false;
+  // Called after every training step with the steps done and the steps of the whole run (progress).
+  std::function<void(std::size_t done, std::size_t total)> on_step;
 };
 
 struct EpochReport {
