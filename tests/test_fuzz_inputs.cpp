@@ -1,0 +1,130 @@
+// Generated-corpus fuzzing of the input readers: thousands of mutations of the shipped scene files
+// through the scene parser, and model files cut at every length through the model reader. Every input
+// must either be accepted or refused with fgn::Error (a message naming the file); nothing may crash,
+// hang or throw anything else. Seeded, so a failure reproduces.
+#include <gtest/gtest.h>
+
+#include <cctype>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "fgn/error.hpp"
+#include "fgn/nn/model.hpp"
+#include "fgn/scene.hpp"
+#include "test_util.hpp"
+
+namespace fgn {
+namespace {
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// One random edit of a JSON text: cut a range, insert JSON punctuation, replace a number or string by
+// an odd value, or duplicate a piece.
+std::string mutate(const std::string& s, std::mt19937& rng) {
+  static const std::vector<std::string> values = {"-1",   "0",    "1e40", "-0.0", "1e-30", "NaN",  "\"x\"", "null",
+                                                  "true", "[]",   "{}",   "[1]",  "-1e9",  "2.5",  "\"\"",   "1e308",
+                                                  "[0,0]", "[1,2,3,4]", "\"box\"", "\"sphere\"", "99999999999999999999"};
+  static const std::string punct = "{}[],:\"-.e0123456789 ";
+  if (s.empty()) return s;
+  std::uniform_int_distribution<std::size_t> pos(0, s.size() - 1);
+  std::string t = s;
+  switch (rng() % 5) {
+    case 0: {  // cut
+      const std::size_t a = pos(rng), n = 1 + rng() % 12;
+      t.erase(a, n);
+      break;
+    }
+    case 1: {  // insert a punctuation character
+      t.insert(pos(rng), 1, punct[rng() % punct.size()]);
+      break;
+    }
+    case 2:    // replace the token under a random position by an odd value
+    case 3: {
+      std::size_t a = pos(rng);
+      while (a > 0 && (std::isalnum(static_cast<unsigned char>(t[a - 1])) || t[a - 1] == '.' || t[a - 1] == '-' ||
+                       t[a - 1] == '_'))
+        --a;
+      std::size_t b = a;
+      while (b < t.size() && (std::isalnum(static_cast<unsigned char>(t[b])) || t[b] == '.' || t[b] == '-' || t[b] == '_'))
+        ++b;
+      t.replace(a, b - a, values[rng() % values.size()]);
+      break;
+    }
+    default: {  // duplicate a piece
+      const std::size_t a = pos(rng), n = std::min<std::size_t>(1 + rng() % 40, t.size() - a);
+      t.insert(pos(rng), t.substr(a, n));
+      break;
+    }
+  }
+  return t;
+}
+
+TEST(Fuzz, SceneParserAcceptsOrRefusesEveryMutation) {
+  const std::vector<std::string> files = {"scenes/dam_collapse_4k.json", "scenes/water_fall_25k.json",
+                                          "scenes/test/case0.json", "scenes/training/case00.json",
+                                          "scenes/hydrostatic_tank.json"};
+  std::mt19937 rng(20261215);
+  int accepted = 0, refused = 0;
+  for (const std::string& f : files) {
+    const std::string base = read_text(test::source_path(f));
+    ASSERT_FALSE(base.empty()) << f;
+    for (int k = 0; k < 3000; ++k) {
+      std::string text = base;
+      const int edits = 1 + static_cast<int>(rng() % 3);
+      for (int e = 0; e < edits; ++e) text = mutate(text, rng);
+      try {
+        const Scene s = parse_scene(text, "fuzz.json");
+        // Accepted scenes are valid: the checks of the parser hold.
+        EXPECT_GT(s.physics.l0, 0.f);
+        EXPECT_GT(s.physics.dt, 0.f);
+        EXPECT_GE(s.output.every, 1);
+        ++accepted;
+      } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("fuzz.json"), std::string::npos) << e.what();
+        ++refused;
+      } catch (const std::exception& e) {
+        ADD_FAILURE() << f << " mutation " << k << ": not an fgn::Error: " << e.what() << "\n" << text;
+      }
+    }
+  }
+  // The corpus exercises both outcomes.
+  EXPECT_GT(accepted, 500);
+  EXPECT_GT(refused, 5000);
+}
+
+TEST(Fuzz, ModelReaderRefusesEveryTruncation) {
+  nn::FgnModel m;
+  m.l0 = 0.05f;
+  m.dt = 0.002f;
+  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure})
+    m.slot(r) = nn::new_net(r, nn::default_config(r), nn::default_cutoff(r), 1);
+  const std::string path = std::string(FGN_BINARY_DIR) + "/fuzz_model.h5";
+  nn::save_model(path, m, true);
+  const std::string bytes = read_text(path);
+  ASSERT_GT(bytes.size(), 1000u);
+  const std::string cut = std::string(FGN_BINARY_DIR) + "/fuzz_model_cut.h5";
+  std::mt19937 rng(7);
+  for (int k = 0; k < 60; ++k) {
+    const std::size_t n = k == 0 ? 0 : rng() % bytes.size();
+    std::ofstream(cut, std::ios::binary | std::ios::trunc) << bytes.substr(0, n);
+    try {
+      nn::load_model(cut);
+      ADD_FAILURE() << "a model cut at " << n << " of " << bytes.size() << " bytes was accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("fuzz_model_cut.h5"), std::string::npos) << e.what();
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << "cut at " << n << ": not an fgn::Error: " << e.what();
+    }
+  }
+}
+
+}  // namespace
+}  // namespace fgn
