@@ -3,7 +3,7 @@
 # and racecheck), the benchmarks, the full-resolution dam-break validation and a paper-size dataset
 # generation. Everything is logged; $OUT (or ./gpu-out) receives summary.txt, logs.tar.gz (all logs
 # and JSON results) and the validation plots. A summary is printed last.
-#   scripts/gpu-check.sh [STAGE...]   stages: test cudatest sanitize bench fgnbench train validate generate
+#   scripts/gpu-check.sh [STAGE...]   stages: test cudatest sanitize bench fgnbench train validate generate model
 #                                     (default: test sanitize bench fgnbench)
 #   environment: FGN_CUDA_ARCH (default 90)
 set -uo pipefail
@@ -96,6 +96,26 @@ if has validate; then
   step validate 120 "$work/validate.log" "$fgn" validate dam-break "$work/dam_break_2d.h5" \
     --scene scenes/validation/dam_break_2d.json --out "$work"
   grep -E '^\||PASS|FAIL|done:' "$work/validate.log" | tee -a "$summary"
+fi
+
+if has model; then
+  # The shipped model: labels, the three nets (scripts/train-default-model.sh), then its scores
+  # (scripts/eval-model.sh) and the FGN benchmark with it. $OUT receives the model, its training log
+  # and the evaluation tables and plots.
+  step train_model 900 "$work/model.log" env FGN="$fgn" FGN_BACKEND=cuda scripts/train-default-model.sh \
+    "$work/model-work" "$work/fgn_default.h5"
+  grep -E "epoch|wrote" "$work/model.log" | tail -12 | tee -a "$summary"
+  cp "$work/fgn_default.h5" "$work/fgn_default_training.csv" "$out/" 2>/dev/null
+  step eval_model 600 "$work/eval.log" env FGN="$fgn" FGN_BACKEND=cuda scripts/eval-model.sh "$work/fgn_default.h5" \
+    "$work/eval"
+  cat "$work/eval/nets.md" "$work/eval/rollouts.md" 2>/dev/null | grep -E "^\||^#" | tee -a "$summary"
+  mkdir -p "$out/eval" && cp -r "$work"/eval/*.md "$work"/eval/*.csv "$out/eval/" 2>/dev/null
+  for d in "$work"/eval/*/; do [ -d "$d" ] && mkdir -p "$out/eval/$(basename "$d")" && cp "$d"/* "$out/eval/$(basename "$d")/"; done
+  step bench_fgn_model 240 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused \
+    --model "$work/fgn_default.h5" --steps 100 --warmup 10 \
+    --scenes scenes/dam_collapse_4k.json,scenes/dam_collapse_30k.json,scenes/dam_collapse_200k.json,scenes/dam_collapse_1m.json \
+    --json "$work/bench_fgn_model.json"
+  grep -E '^\| dam' "$work/bench.txt" | tail -8 | tee -a "$summary"
 fi
 
 if has generate; then
