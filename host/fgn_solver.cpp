@@ -215,6 +215,7 @@ struct FgnSolver::Impl {
     stats.max_speed = max_speed;
     stats.fluid = nf;
     stats.removed = book.removed();
+    stats.clamped = book.clamped_last();
   }
 };
 
@@ -237,6 +238,7 @@ void FgnSolver::enable_timing(bool on) {
   if (!on) impl_->timer.reset();
 }
 const StageTimer* FgnSolver::timer() const { return impl_->timer.get(); }
+void FgnSolver::set_guard(bool on) { impl_->book.set_guard(on); }
 void FgnSolver::set_fused_inference(bool on) {
   for (NetRun* r : {&impl_->adv, &impl_->prs})
     r->fused = on && impl_->ctx.is_cuda() && nn::fused_inference_supported(r->model.config);

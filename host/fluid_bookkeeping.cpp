@@ -11,6 +11,7 @@ FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::KeepInsideOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::ScatterKeptOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::GatherFluidOp)
 FGN_DECLARE_CUDA_MAX(fgn::detail::HealthOp)
+FGN_DECLARE_CUDA_COUNT(fgn::detail::ClampSpeedOp)
 
 namespace fgn {
 
@@ -116,7 +117,18 @@ float FluidBookkeeping::read_health(std::uint32_t* extra) {
 }
 
 void FluidBookkeeping::check(float max_speed, float limit, std::int64_t step, float dt, const char* solver) {
+  clamped_last_ = 0;
   if (std::isfinite(max_speed) && max_speed <= limit) return;
+  if (guard_ && std::isfinite(max_speed)) {
+    detail::parallel_count(ctx_, ps_.fluid_count(),
+                           detail::ClampSpeedOp{ps_.velocity.data(), static_cast<std::uint32_t>(ps_.fluid_begin()), limit},
+                           info_.data());
+    detail::copy_bytes(&clamped_last_, MemorySpace::host, info_.data(), ctx_.space(), sizeof(std::uint32_t),
+                       ctx_.stream());
+    ctx_.synchronize();
+    clamped_total_ += clamped_last_;
+    return;
+  }
   restore();
   if (!std::isfinite(max_speed))
     throw SimulationError(detail::concat(solver, " step ", step, " (t = ", step * dt,

@@ -30,8 +30,14 @@ class FluidBookkeeping {
   // Reads it (synchronises). `extra` is a second uint32 the caller had enqueued into extra_slot().
   float read_health(std::uint32_t* extra = nullptr);
   std::uint32_t* extra_slot() { return info_.data() + 1; }
-  // Throws SimulationError after restoring the snapshot when the step went bad.
+  // Throws SimulationError after restoring the snapshot when the step went bad. In guard mode a
+  // finite state with particles faster than `limit` is kept, those particles slowed to `limit`.
   void check(float max_speed, float limit, std::int64_t step, float dt, const char* solver);
+  void set_guard(bool on) { guard_ = on; }
+  bool guard() const { return guard_; }
+  // Guard mode: particles slowed in the last check, and in all checks so far.
+  std::uint32_t clamped_last() const { return clamped_last_; }
+  std::uint64_t clamped_total() const { return clamped_total_; }
   void restore();
   std::size_t removed() const { return removed_; }
 
@@ -51,6 +57,9 @@ class FluidBookkeeping {
   Copy snapshot_, scratch_;
   Buffer<std::uint32_t> keep_, slot_, map_, info_;
   std::size_t removed_ = 0;
+  bool guard_ = false;
+  std::uint32_t clamped_last_ = 0;
+  std::uint64_t clamped_total_ = 0;
 };
 
 }  // namespace fgn

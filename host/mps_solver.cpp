@@ -241,6 +241,7 @@ struct MpsSolver::Impl {
     stats.unknowns = unknowns;
     stats.fluid = n_fluid;
     stats.removed = book.removed();
+    stats.clamped = book.clamped_last();
   }
 };
 
@@ -257,6 +258,7 @@ const LatticeConstants& MpsSolver::lattice() const { return impl_->lattice; }
 const Aabb& MpsSolver::domain() const { return impl_->domain; }
 Context& MpsSolver::context() const { return impl_->ctx; }
 void MpsSolver::set_observer(MpsObserver* observer) { impl_->observer = observer; }
+void MpsSolver::set_guard(bool on) { impl_->book.set_guard(on); }
 void MpsSolver::enable_timing(bool on) {
   if (on && !impl_->timer) impl_->timer = std::make_unique<StageTimer>(impl_->ctx, mps_stage_names());
   if (!on) impl_->timer.reset();

@@ -213,3 +213,62 @@ TEST(FgnSolverCuda, StepsAgreeWithCpu) {
 
 }  // namespace
 }  // namespace fgn
+
+namespace fgn {
+namespace {
+
+// A collision net with outputs of 10 m/s per pair throws the falling block apart: without the guard
+// the run stops with the state of before the bad step; with it, it goes on at solver.max_speed.
+TEST(FgnSolver, GuardSlowsRunawayParticlesInsteadOfStopping) {
+  nn::FgnModel m = untrained_model(0.05f, 11);
+  for (float& s : m.slot(nn::NetRole::collision)->output_std) s = 10.f;
+  Scene scene = parse_scene(small_scene, "small scene");
+  scene.solver.max_speed = 2.f;
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cpu);
+  {
+    FgnSolver solver(ctx, scene, initial, m, "test model");
+    bool stopped = false;
+    for (int s = 0; s < 40 && !stopped; ++s) {
+      try {
+        solver.step();
+      } catch (const SimulationError& e) {
+        stopped = true;
+        EXPECT_NE(std::string(e.what()).find("solver.max_speed"), std::string::npos) << e.what();
+      }
+    }
+    EXPECT_TRUE(stopped);
+  }
+  FgnSolver solver(ctx, scene, initial, m, "test model");
+  solver.set_guard(true);
+  std::uint64_t clamped = 0;
+  for (int s = 0; s < 40; ++s) {
+    solver.step();
+    clamped += solver.last_stats().clamped;
+  }
+  EXPECT_GT(clamped, 0u);
+  const auto u = solver.particles().velocity.to_host();
+  for (std::size_t i = solver.particles().fluid_begin(); i < u.size(); ++i) EXPECT_LE(norm(u[i]), 2.f * (1 + 1e-5f));
+}
+
+TEST(MpsSolver, GuardClampsATooLargeTimeStep) {
+  // dt = 20 ms is far beyond the dam collapse's stability limit; the guard keeps the run going.
+  Scene scene = parse_scene(small_scene, "small scene");
+  scene.physics.dt = 0.02f;
+  scene.solver.max_speed = 3.f;
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cpu);
+  MpsSolver solver(ctx, scene, initial);
+  solver.set_guard(true);
+  std::uint64_t clamped = 0;
+  for (int s = 0; s < 30; ++s) {
+    solver.step();
+    clamped += solver.last_stats().clamped;
+  }
+  EXPECT_GT(clamped, 0u);
+  const auto u = solver.particles().velocity.to_host();
+  for (std::size_t i = solver.particles().fluid_begin(); i < u.size(); ++i) EXPECT_LE(norm(u[i]), 3.f * (1 + 1e-5f));
+}
+
+}  // namespace
+}  // namespace fgn

@@ -37,7 +37,7 @@ struct SimulateOptions {
   double dt = -1;
   double cg_tolerance = -1;
   int cg_max_iterations = -1;
-  bool overwrite = false, quiet = false, timing = false, compress = false;
+  bool overwrite = false, quiet = false, timing = false, compress = false, guard = false;
 };
 
 std::string default_output(const Scene& scene) {
@@ -83,15 +83,19 @@ struct Runner {
   virtual std::string progress() const = 0;
   virtual std::string summary() const = 0;
   virtual const StageTimer* timer() const = 0;
+  virtual std::uint32_t clamped() const = 0;
 };
 
 struct MpsRunner : Runner {
   MpsSolver s;
   double iterations = 0, worst = 0;
   int capped = 0;
-  MpsRunner(Context& ctx, const Scene& scene, const HostParticles& initial, bool timing) : s(ctx, scene, initial) {
+  MpsRunner(Context& ctx, const Scene& scene, const HostParticles& initial, bool timing, bool guard)
+      : s(ctx, scene, initial) {
     s.enable_timing(timing);
+    s.set_guard(guard);
   }
+  std::uint32_t clamped() const override { return s.last_stats().clamped; }
   void step() override {
     s.step();
     const MpsStepStats& st = s.last_stats();
@@ -106,13 +110,14 @@ struct MpsRunner : Runner {
   std::size_t fluid() const override { return s.last_stats().fluid; }
   std::size_t removed() const override { return s.last_stats().removed; }
   const char* log_header() const override {
-    return "step,time_s,cg_iterations,cg_converged,cg_residual,cg_relative_residual,unknowns,max_speed,fluid,removed";
+    return "step,time_s,cg_iterations,cg_converged,cg_residual,cg_relative_residual,unknowns,max_speed,fluid,removed,"
+           "clamped";
   }
   void log_row(std::FILE* f) const override {
     const MpsStepStats& st = s.last_stats();
-    std::fprintf(f, "%lld,%.6f,%d,%d,%.6e,%.6e,%u,%.6g,%zu,%zu\n", static_cast<long long>(st.step), s.time(),
+    std::fprintf(f, "%lld,%.6f,%d,%d,%.6e,%.6e,%u,%.6g,%zu,%zu,%u\n", static_cast<long long>(st.step), s.time(),
                  st.cg_iterations, st.cg_converged ? 1 : 0, st.cg_residual, st.cg_relative_residual, st.unknowns,
-                 st.max_speed, st.fluid, st.removed);
+                 st.max_speed, st.fluid, st.removed, st.clamped);
   }
   std::string progress() const override {
     std::ostringstream d;
@@ -132,10 +137,12 @@ struct MpsRunner : Runner {
 struct FgnRunner : Runner {
   FgnSolver s;
   FgnRunner(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& m,
-            const std::string& path, bool timing)
+            const std::string& path, bool timing, bool guard)
       : s(ctx, scene, initial, m, path) {
     s.enable_timing(timing);
+    s.set_guard(guard);
   }
+  std::uint32_t clamped() const override { return s.last_stats().clamped; }
   void step() override { s.step(); }
   const ParticleSet& particles() const override { return s.particles(); }
   std::int64_t steps_taken() const override { return s.steps_taken(); }
@@ -144,12 +151,12 @@ struct FgnRunner : Runner {
   std::size_t fluid() const override { return s.last_stats().fluid; }
   std::size_t removed() const override { return s.last_stats().removed; }
   const char* log_header() const override {
-    return "step,time_s,collision_pairs,pressure_nodes,max_speed,fluid,removed";
+    return "step,time_s,collision_pairs,pressure_nodes,max_speed,fluid,removed,clamped";
   }
   void log_row(std::FILE* f) const override {
     const FgnStepStats& st = s.last_stats();
-    std::fprintf(f, "%lld,%.6f,%u,%u,%.6g,%zu,%zu\n", static_cast<long long>(st.step), s.time(), st.collision_pairs,
-                 st.pressure_nodes, st.max_speed, st.fluid, st.removed);
+    std::fprintf(f, "%lld,%.6f,%u,%u,%.6g,%zu,%zu,%u\n", static_cast<long long>(st.step), s.time(), st.collision_pairs,
+                 st.pressure_nodes, st.max_speed, st.fluid, st.removed, st.clamped);
   }
   std::string progress() const override {
     std::ostringstream d;
@@ -182,9 +189,9 @@ int run_simulation(const SimulateOptions& o) {
     model_path = !o.model.empty() ? o.model : !scene.solver.fgn.model.empty() ? scene.solver.fgn.model : default_model();
     FGN_EXPECTS(std::ifstream(model_path).good(), "model file ", model_path,
                 " not found (train one with fgn train, or pass --model)");
-    run = std::make_unique<FgnRunner>(ctx, scene, initial, nn::load_model(model_path), model_path, o.timing);
+    run = std::make_unique<FgnRunner>(ctx, scene, initial, nn::load_model(model_path), model_path, o.timing, o.guard);
   } else {
-    run = std::make_unique<MpsRunner>(ctx, scene, initial, o.timing);
+    run = std::make_unique<MpsRunner>(ctx, scene, initial, o.timing, o.guard);
   }
 
   TrajectoryMetadata meta;
@@ -220,12 +227,22 @@ int run_simulation(const SimulateOptions& o) {
   auto previous = std::signal(SIGINT, on_interrupt);
   Progress progress("step", scene.run.steps, o.quiet);
   float max_speed = 0.f;
+  std::uint64_t clamped = 0;
+  std::int64_t clamped_steps = 0;
   int rc = 0;
   try {
     while (run->steps_taken() < scene.run.steps) {
       run->step();
       const std::int64_t step = run->steps_taken();
       max_speed = std::max(max_speed, run->max_speed());
+      if (run->clamped() > 0) {
+        if (clamped == 0)
+          std::fprintf(stderr, "\nfgn simulate: guard: step %lld left %u particles faster than solver.max_speed = %g m/s;"
+                               " slowed to it (counted in the step log's clamped column)\n",
+                       static_cast<long long>(step), run->clamped(), scene.solver.max_speed);
+        clamped += run->clamped();
+        ++clamped_steps;
+      }
       run->log_row(log);
       const bool frame_due = step % scene.output.every == 0 || step == scene.run.steps;
       if (frame_due) write_state(writer, run->particles(), step, run->time());
@@ -264,6 +281,9 @@ int run_simulation(const SimulateOptions& o) {
                  wall, steps > 0 ? 1e3 * wall / static_cast<double>(steps) : 0.0, writer.frames_written(), out.c_str());
     std::fprintf(stderr, "  fluid %zu (removed %zu), max speed %.3f m/s; %s\n", run->fluid(), run->removed(), max_speed,
                  run->summary().c_str());
+    if (o.guard)
+      std::fprintf(stderr, "  guard: %llu particle velocities slowed to %g m/s in %lld steps\n",
+                   static_cast<unsigned long long>(clamped), scene.solver.max_speed, static_cast<long long>(clamped_steps));
     if (const StageTimer* t = run->timer(); t && t->steps() > 0) {
       std::fprintf(stderr, "  time per step by stage (ms):");
       for (int k = 0; k < t->num_stages(); ++k)
@@ -300,6 +320,8 @@ void add_simulate_command(CLI::App& app) {
   cmd->add_flag("--overwrite", opts->overwrite, "Replace an existing trajectory file");
   cmd->add_flag("--compress", opts->compress, "Compress the trajectory (shuffle + deflate)");
   cmd->add_flag("--timing", opts->timing, "Report the time per step of each stage");
+  cmd->add_flag("--guard", opts->guard,
+                "Slow particles faster than solver.max_speed to it (reported) instead of stopping the run");
   cmd->add_flag("-q,--quiet", opts->quiet, "No progress output");
   cmd->callback([opts] {
     const int rc = run_simulation(*opts);

@@ -25,6 +25,7 @@ struct FgnStepStats {
   std::uint32_t pressure_nodes = 0;    // particles carrying pressure
   float max_speed = 0.f;
   std::size_t fluid = 0, removed = 0;
+  std::uint32_t clamped = 0;           // guard mode: particles slowed to solver.max_speed after this step
 };
 
 enum FgnStage : int {
@@ -64,6 +65,8 @@ class FgnSolver {
   // On the GPU, runs the advection and pressure nets through the fused inference kernels
   // (fgn/nn/fused.hpp) where their configuration allows; off by default. No effect on the CPU.
   void set_fused_inference(bool on);
+  // Guard mode, as MpsSolver::set_guard.
+  void set_guard(bool on);
   bool fused_inference() const;
 
   void enable_timing(bool on);

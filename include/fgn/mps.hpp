@@ -28,6 +28,7 @@ struct MpsStepStats {
   float max_speed = 0.f;           // m/s, over fluid particles
   std::size_t fluid = 0;           // fluid particles in the simulation
   std::size_t removed = 0;         // fluid particles removed (left the domain) since the start
+  std::uint32_t clamped = 0;       // guard mode: particles slowed to solver.max_speed after this step
 };
 
 // Stages of a step, for timing (the paper's Table 5 breakdown).
@@ -81,6 +82,9 @@ class MpsSolver {
   Context& context() const;
 
   void set_observer(MpsObserver* observer);
+  // Guard mode: a step that leaves particles faster than the scene's solver.max_speed (but finite)
+  // slows them to it and goes on, counting them in last_stats().clamped, instead of stopping the run.
+  void set_guard(bool on);
   // Per-stage timing (events on the GPU); off by default.
   void enable_timing(bool on);
   const StageTimer* timer() const;

@@ -72,6 +72,25 @@ struct GatherFluidOp {
   }
 };
 
+// Guard mode: a fluid particle faster than `limit` is slowed to it, its direction kept; 1 when it
+// was (the scale is taken on the velocity divided by its largest component, so a speed whose square
+// overflows is clamped too).
+struct ClampSpeedOp {
+  Vec3* u;
+  std::uint32_t first;
+  float limit;
+  FGN_HD std::uint32_t operator()(std::uint32_t r) const {
+    const Vec3 v = u[first + r];
+    const float m = std::fmax(std::fabs(v.x), std::fmax(std::fabs(v.y), std::fabs(v.z)));
+    if (!(m > 0.f)) return 0u;
+    const Vec3 w = (1.f / m) * v;
+    const float s = m * std::sqrt(norm2(w));
+    if (!(s > limit)) return 0u;
+    u[first + r] = (limit / std::sqrt(norm2(w))) * w;
+    return 1u;
+  }
+};
+
 // 1 for each set flag (counts pressure unknowns and the like).
 struct FlagCountOp {
   const std::uint8_t* flags;
