@@ -5,7 +5,8 @@
 # its own (DESIGN.md §4). Every step is logged; the training log (CSV) lands next to the model.
 #   scripts/train-default-model.sh [WORK_DIR] [MODEL]      (defaults: train-work, models/fgn_default.h5)
 #   environment: FGN (the fgn binary, default build/fgn), FGN_BACKEND (auto), EPOCHS (4),
-#                FRAMES (training frames per epoch and net, 6000), STEPS (1000), PHYSICS_STEPS (300)
+#                FRAMES (training frames per epoch and net, 6000), STEPS (1000), EVERY (2),
+#                PHYSICS_STEPS (300), PHYSICS_EVERY (3)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 fgn=${FGN:-build/fgn}
@@ -16,14 +17,16 @@ epochs=${EPOCHS:-4}
 frames=${FRAMES:-6000}
 steps=${STEPS:-1000}
 physics_steps=${PHYSICS_STEPS:-300}
+every=${EVERY:-2}
+physics_every=${PHYSICS_EVERY:-3}
 mkdir -p "$work" "$(dirname "$model")"
 log="${model%.h5}_training.csv"
 
-# Labels: 20 scenes x 1000 steps (every 2nd step recorded); 20 random-physics runs x 300 steps
-# with |g| in [1, 100] m/s² and ν in [0.001, 0.1] m²/s.
-"$fgn" generate scenes/training/case*.json --split train --steps "$steps" --every 2 --backend "$backend" \
+# Labels: 20 scenes x STEPS steps (every EVERY-th step recorded); 20 random-physics runs x
+# PHYSICS_STEPS steps with |g| in [1, 100] m/s² and ν in [0.001, 0.1] m²/s.
+"$fgn" generate scenes/training/case*.json --split train --steps "$steps" --every "$every" --backend "$backend" \
   --out "$work/train.h5" --overwrite --quiet
-"$fgn" generate scenes/training/case*.json --split physics --random-physics --seed 1 --steps "$physics_steps" --every 3 \
+"$fgn" generate scenes/training/case*.json --split physics --random-physics --seed 1 --steps "$physics_steps" --every "$physics_every" \
   --backend "$backend" --out "$work/train_physics.h5" --overwrite --quiet
 
 common=(--epochs "$epochs" --max-frames "$frames" --lr 1e-3 --lr-step 2 --lr-gamma 0.3333 --seed 0 --backend "$backend")

@@ -1,6 +1,7 @@
 // `fgn render RUN.h5`: PNG pictures of frames of a trajectory.
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <string>
 #include <vector>
@@ -65,6 +66,9 @@ void run_render(const RenderCommand& c) {
   const HostParticles boundary = run.boundary();
   const float l0 = static_cast<float>(run.metadata().l0);
   const std::string prefix = c.prefix.empty() ? stem_of(c.run) : c.prefix;
+  std::error_code ec;
+  std::filesystem::create_directories(c.out_dir, ec);
+  FGN_EXPECTS(!ec, "--out ", c.out_dir, ": cannot create the folder (", ec.message(), ")");
   for (std::size_t k : frames) {
     const TrajectoryFrame f = run.read_frame(k);
     std::vector<float> values(f.size());
