@@ -535,6 +535,8 @@ std::vector<NetFrameError> evaluate_network(Context& ctx, const TrainingData& da
     }
     e.nmae = n_nmae ? nmae / static_cast<double>(n_nmae) : 0.0;
     e.relative_l1 = l1_ref > 0 ? l1 / l1_ref : 0.0;
+    e.abs_error_sum = l1;
+    e.abs_label_sum = l1_ref;
     e.rmse = e.rows ? std::sqrt(sq / static_cast<double>(e.rows)) : 0.0;
     if (prs) {
       // The frame's state after the collision (x**, u**), boundary first, and the MPS labels.

@@ -180,7 +180,7 @@ int run_nets(const NetsOptions& o) {
     std::fprintf(csv, "net,scene,frame,rows,loss,nmae,relative_l1,rmse,tolerance,label_tolerance\n");
   }
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> closer(csv, [](std::FILE* f) { return f ? std::fclose(f) : 0; });
-  std::printf("| net | frames | loss (standardised) | normalised MAE (eq. 31) | relative L1 | RMSE | relative tolerance "
+  std::printf("| net | frames | loss (standardised) | normalised MAE (eq. 31) | relative L1 (pooled) | RMSE | relative tolerance "
               "(eq. 32) | MPS label's tolerance |\n|---|---|---|---|---|---|---|---|\n");
   for (nn::NetRole role : roles) {
     FGN_EXPECTS(model.has(role), o.model, " holds no ", nn::to_string(role), " network");
@@ -197,7 +197,13 @@ int run_nets(const NetsOptions& o) {
     };
     const auto loss = mean_sd([](const NetFrameError& e) { return e.loss; });
     const auto nmae = mean_sd([](const NetFrameError& e) { return e.nmae; });
-    const auto l1 = mean_sd([](const NetFrameError& e) { return e.relative_l1; });
+    // Relative L1 pooled over the frames (frames at rest have almost no label to divide by).
+    double err_sum = 0, label_sum = 0;
+    for (const auto& e : errs) {
+      err_sum += e.abs_error_sum;
+      label_sum += e.abs_label_sum;
+    }
+    const double l1 = label_sum > 0 ? err_sum / label_sum : 0.0;
     const auto rmse = mean_sd([](const NetFrameError& e) { return e.rmse; });
     const auto tol = mean_sd([](const NetFrameError& e) { return e.tolerance; });
     const auto ltol = mean_sd([](const NetFrameError& e) { return e.label_tolerance; });
@@ -208,7 +214,7 @@ int run_nets(const NetsOptions& o) {
       std::snprintf(ltol_s, sizeof ltol_s, "%.2f%%", 100 * ltol.first);
     }
     std::printf("| %s | %zu | %.4g | %.2f%% ± %.2f%% | %.2f%% | %.4g | %s | %s |\n", nn::to_string(role), errs.size(),
-                loss.first, 100 * nmae.first, 100 * nmae.second, 100 * l1.first, rmse.first, tol_s, ltol_s);
+                loss.first, 100 * nmae.first, 100 * nmae.second, 100 * l1, rmse.first, tol_s, ltol_s);
     std::fflush(stdout);
     if (csv)
       for (const auto& e : errs)

@@ -75,8 +75,9 @@ struct NetFrameError {
   // y_i = 0 are skipped): advection of u̇ = g + ν∇²u, collision of Δv over particles with close pairs,
   // pressure of p over the particles carrying pressure.
   double nmae = 0;
-  // Σ_i |ŷ_i − y_i| / Σ_i |y_i|: the advection net's viscous part ν∇²u alone (the part it learns), Δv, p.
-  double relative_l1 = 0;
+  // Σ_i |ŷ_i − y_i| / Σ_i |y_i|: the advection net's viscous part ν∇²u alone (the part it learns), Δv, p;
+  // with its two sums, to pool frames (a frame at rest has Σ_i |y_i| ≈ 0).
+  double relative_l1 = 0, abs_error_sum = 0, abs_label_sum = 0;
   double rmse = 0;         // root mean square of |ŷ_i − y_i| (m/s², m/s or Pa)
   std::size_t rows = 0;
   // Pressure net: ‖A p̂ − b‖/‖b‖ of the prediction in the frame's MPS pressure equation (eq. 32), and
