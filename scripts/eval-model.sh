@@ -50,7 +50,7 @@ run fall_25k_mps mps scenes/water_fall_25k.json "$s25k" 0.002 10
 run dam_4k_fgn fgn scenes/dam_collapse_4k.json "$s4k" 0.002 10
 run fall_25k_fgn fgn scenes/water_fall_25k.json "$s25k" 0.002 10
 run dam_4k_fgn_dt4 fgn scenes/dam_collapse_4k.json $((s4k / 2)) 0.004 5
-run dam_4k_fgn_dt8 fgn scenes/dam_collapse_4k.json $((s4k / 4)) 0.008 2
+run dam_4k_fgn_dt8 fgn scenes/dam_collapse_4k.json $((s4k / 4)) 0.008 5  # a frame every 0.04 s
 {
   for r in dam_4k_fgn:dam_4k_mps:dam_collapse_4k fall_25k_fgn:fall_25k_mps:water_fall_25k \
            dam_4k_fgn_dt4:dam_4k_mps:dam_collapse_4k dam_4k_fgn_dt8:dam_4k_mps:dam_collapse_4k; do
