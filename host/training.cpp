@@ -552,8 +552,11 @@ std::vector<NetFrameError> evaluate_network(Context& ctx, const TrainingData& da
       Scene sc;
       sc.physics = scene.info.physics;
       sc.solver.mps = scene.info.mps;
-      e.tolerance = pressure_equation_residual(sc, scene.info.lattice, all, Span<const float>(p_hat.data(), p_hat.size())).relative();
-      e.label_tolerance = pressure_equation_residual(sc, scene.info.lattice, all, Span<const float>(p_label.data(), p_label.size())).relative();
+      const auto residual = [&](const std::vector<float>& p) {
+        return pressure_equation_residual(sc, scene.info.lattice, all, Span<const float>(p.data(), p.size())).relative();
+      };
+      e.tolerance = residual(p_hat);
+      e.label_tolerance = residual(p_label);
     }
     result.push_back(e);
   }
