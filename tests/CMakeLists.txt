@@ -26,3 +26,8 @@ target_compile_options(fgn_test_tear_writes PRIVATE -Wall -Wextra -Wpedantic -Ws
 target_link_libraries(fgn_test_tear_writes PRIVATE ${CMAKE_DL_LIBS})
 add_dependencies(fgn_tests fgn_test_tear_writes)
 target_compile_definitions(fgn_tests PRIVATE FGN_TEST_TEAR_WRITES="$<TARGET_FILE:fgn_test_tear_writes>")
+
+# The command line end to end, as a user runs it (CPU backend).
+add_test(NAME Cli.SmokeOnASmallScene
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/smoke.sh $<TARGET_FILE:fgn> ${CMAKE_BINARY_DIR}/cli_smoke)
+set_tests_properties(Cli.SmokeOnASmallScene PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_NUM_THREADS=2")

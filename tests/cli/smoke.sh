@@ -1,0 +1,65 @@
+#!/usr/bin/env bash
+# The command line as a user runs it, on the CPU, on a small scene: MPS run, labels, training of all
+# three nets, an FGN run with that model, every fgn eval, a picture; then bad input, which must fail
+# with exit status 2 and a message naming the file and the key.
+#   tests/cli/smoke.sh FGN_BINARY WORK_DIR
+set -euo pipefail
+fgn=$1
+work=$2
+rm -rf "$work" && mkdir -p "$work"
+cd "$work"
+cat > tank.json <<'JSON'
+{
+  "name": "smoke_tank",
+  "physics": {"l0": 0.05, "dt": 0.002},
+  "container": {"min": [0.025, 0.025, 0.025], "max": [0.725, 0.275, 0.625]},
+  "fluid": [{"shape": "box", "min": [0.025, 0.025, 0.025], "max": [0.275, 0.275, 0.375]},
+            {"shape": "box", "min": [0.425, 0.025, 0.325], "max": [0.575, 0.175, 0.475]}],
+  "run": {"steps": 30},
+  "output": {"every": 10}
+}
+JSON
+fail() { echo "smoke: $*" >&2; exit 1; }
+
+"$fgn" scene info tank.json > info.txt
+grep -q fluid info.txt || fail "scene info printed no counts"
+"$fgn" simulate tank.json --solver mps --backend cpu -o mps.h5 --quiet
+[ -f mps.xdmf ] && [ -f mps_steps.csv ] || fail "simulate wrote no sidecar or step log"
+"$fgn" generate tank.json --steps 24 --every 1 --backend cpu -o labels.h5 --quiet
+"$fgn" train --net all --data labels.h5 --epochs 2 --backend cpu -o model.h5 --log train.csv --quiet
+[ "$(wc -l < train.csv)" -eq 7 ] || fail "the training log should hold 2 epochs of 3 nets"
+"$fgn" simulate tank.json --solver fgn --model model.h5 --backend cpu -o fgn.h5 --quiet --guard
+"$fgn" eval rollout fgn.h5 --reference mps.h5 --scene tank.json --out eval --quiet > rollout.md
+grep -q "Chamfer" rollout.md || fail "eval rollout printed no Chamfer distance"
+for f in eval/rollout_metrics.csv eval/rollout_summary.md eval/density_deviation.png eval/divergence.png eval/chamfer.png; do
+  [ -s "$f" ] || fail "eval rollout did not write $f"
+done
+[ "$(wc -l < eval/rollout_metrics.csv)" -eq 5 ] || fail "eval rollout should score the 4 frames of the runs"
+"$fgn" eval nets --model model.h5 --data labels.h5 --first 0.8 --backend cpu --csv nets.csv > nets.md
+grep -q "| pressure |" nets.md || fail "eval nets printed no pressure row"
+"$fgn" eval steps --model model.h5 --data labels.h5 --frames-per-scene 3 --backend cpu > steps.md
+grep -q "one-step" steps.md || fail "eval steps printed no table"
+"$fgn" render fgn.h5 --frames 0,-1 --out pictures
+ls pictures/*.png > /dev/null || fail "render wrote no picture"
+
+# Bad input: exit status 2 and the file and key named.
+expect_error() {  # expect_error PATTERN COMMAND...
+  local pattern=$1
+  shift
+  set +e
+  "$@" > out.txt 2> err.txt
+  local rc=$?
+  set -e
+  [ $rc -eq 2 ] || fail "'$*' exited with $rc, expected 2 ($(cat err.txt))"
+  grep -q -- "$pattern" err.txt || fail "'$*': the message does not name '$pattern': $(cat err.txt)"
+}
+sed 's/"l0": 0.05/"l0": -0.05/' tank.json > bad_l0.json
+expect_error "physics.l0" "$fgn" simulate bad_l0.json --backend cpu -o bad.h5
+sed 's/"steps": 30/"stepz": 30/' tank.json > bad_key.json
+expect_error "run.stepz" "$fgn" simulate bad_key.json --backend cpu -o bad.h5
+sed 's/0.05/0.1/' tank.json > coarse.json
+expect_error "l0" "$fgn" simulate coarse.json --solver fgn --model model.h5 --backend cpu -o bad.h5
+head -c 1000 model.h5 > cut.h5
+expect_error "cut.h5" "$fgn" simulate tank.json --solver fgn --model cut.h5 --backend cpu -o bad.h5
+expect_error "model.h5" "$fgn" eval nets --model model.h5 --data model.h5 --backend cpu
+echo "smoke: all commands ran"
