@@ -36,6 +36,26 @@ struct SceneDatasets {
 
 }  // namespace
 
+DatasetSceneInfo dataset_scene_info(const Scene& scene, const LatticeConstants& lattice, const std::string& split) {
+  DatasetSceneInfo info;
+  info.name = scene.name;
+  info.source = scene.source;
+  info.split = split;
+  info.physics = scene.physics;
+  info.mps = scene.solver.mps;
+  info.lattice = lattice;
+  return info;
+}
+
+Scene scene_of(const DatasetSceneInfo& info) {
+  Scene s;
+  s.name = info.name;
+  s.source = info.source;
+  s.physics = info.physics;
+  s.solver.mps = info.mps;
+  return s;
+}
+
 IntermediateStates intermediate_states(const LabelFrame& f, float dt) {
   const std::size_t n = f.fluid();
   IntermediateStates s;

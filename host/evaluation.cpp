@@ -94,17 +94,6 @@ class NearestGrid {
   std::vector<std::uint32_t> order_;
 };
 
-// Boundary (dummy, wall) followed by the fluid particles.
-HostParticles with_fluid(const HostParticles& boundary, Span<const Vec3> x, Span<const Vec3> u) {
-  HostParticles all;
-  all.reserve(boundary.size() + x.size());
-  for (std::size_t i = 0; i < boundary.size(); ++i)
-    if (boundary.kind[i] != ParticleKind::fluid) all.push_back(boundary.position[i], Vec3{}, boundary.kind[i]);
-  for (std::size_t i = 0; i < x.size(); ++i) all.push_back(x[i], u[i], ParticleKind::fluid);
-  all.sort_by_kind();
-  return all;
-}
-
 // Neighbour rows of the particles [first, n) among all particles, within `radius`.
 NeighborList rows_of(Context& ctx, const HostParticles& all, std::uint32_t first, float radius) {
   Vec3 lo, hi;
@@ -131,7 +120,6 @@ double chamfer_distance(Span<const Vec3> from, Span<const Vec3> to) {
 
 FieldMetrics field_metrics(const Scene& scene, const LatticeConstants& lattice, const HostParticles& boundary,
                            Span<const Vec3> x, Span<const Vec3> u) {
-  FGN_EXPECTS(x.size() == u.size(), "field_metrics: ", x.size(), " positions but ", u.size(), " velocities");
   FieldMetrics m;
   m.fluid = x.size();
   if (x.size() == 0) return m;

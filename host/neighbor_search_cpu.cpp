@@ -47,24 +47,12 @@ struct StencilRanges {
 
 StencilRanges stencil_ranges(const GridView& g, Vec3 q) {
   StencilRanges r;
-  if (g.count == 0) return r;
-  const Int3 c = cell_of(g.spec, q);
-  const int nx = g.spec.dims[0], ny = g.spec.dims[1], nz = g.spec.dims[2];
-  const int x0 = c.x > 0 ? c.x - 1 : 0;
-  const int x1 = c.x < nx - 1 ? c.x + 1 : nx - 1;
-  const int y0 = c.y > 0 ? c.y - 1 : 0;
-  const int y1 = c.y < ny - 1 ? c.y + 1 : ny - 1;
-  const int z0 = c.z > 0 ? c.z - 1 : 0;
-  const int z1 = c.z < nz - 1 ? c.z + 1 : nz - 1;
-  for (int z = z0; z <= z1; ++z) {
-    for (int y = y0; y <= y1; ++y) {
-      const std::uint32_t row = cell_index(g.spec, Int3{0, y, z});
-      r.begin[r.count] = g.cell_begin[row + x0];
-      r.end[r.count] = g.cell_begin[row + x1 + 1];
-      r.candidates += r.end[r.count] - r.begin[r.count];
-      ++r.count;
-    }
-  }
+  detail::for_each_stencil_row(g, q, [&](std::uint32_t begin, std::uint32_t end) {
+    r.begin[r.count] = begin;
+    r.end[r.count] = end;
+    r.candidates += end - begin;
+    ++r.count;
+  });
   return r;
 }
 

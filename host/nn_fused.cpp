@@ -27,13 +27,11 @@ dc::FusedMlp fused_mlp(const MlpLayout& m, const float* params) {
   return f;
 }
 
-}  // namespace
-
-bool fused_inference_supported(const NetworkConfig& c) {
+// The checks of fused_inference_supported on a layout already made (no allocation: run every step).
+bool supported(const NetworkConfig& c, const NetworkLayout& l) {
   if (c.kind != NetworkConfig::Kind::node || c.latent != dc::fused_latent || c.layers < 1) return false;
   if (c.inputs < 1 || c.inputs > dc::fused_max_inputs || c.outputs < 1 || c.outputs > dc::fused_max_outputs)
     return false;
-  const NetworkLayout l = make_layout(c);
   if (!one_hidden(l.encoder) || !one_hidden(l.decoder)) return false;
   for (const MlpLayout& u : l.update)
     if (!one_hidden(u)) return false;
@@ -45,10 +43,14 @@ bool fused_inference_supported(const NetworkConfig& c) {
   return true;
 }
 
+}  // namespace
+
+bool fused_inference_supported(const NetworkConfig& c) { return supported(c, make_layout(c)); }
+
 void fused_node_forward(Context& ctx, const NetworkConfig& config, const NetworkLayout& layout, const float* params,
                         const GraphBatch<float>& b, Matrix<float>& out, Buffer<float>& scratch) {
   FGN_EXPECTS(ctx.is_cuda(), "fused inference runs on the CUDA backend");
-  FGN_EXPECTS(fused_inference_supported(config), "fused inference does not support this network configuration");
+  FGN_EXPECTS(supported(config, layout), "fused inference does not support this network configuration");
   const GraphView& g = b.graph;
   const std::uint32_t n = g.num_dst;
   FGN_EXPECTS(b.features.rows == n && g.num_src == n && b.output_rows <= n &&

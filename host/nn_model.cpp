@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 
 #include "fgn/build_info.hpp"
@@ -71,6 +72,11 @@ NetRole parse_net_role(const std::string& name) {
   for (NetRole r : all_roles)
     if (name == to_string(r)) return r;
   throw Error(detail::concat("unknown network '", name, "' (expected advection, collision or pressure)"));
+}
+
+std::vector<NetRole> parse_net_roles(const std::string& name) {
+  if (name == "all") return {std::begin(all_roles), std::end(all_roles)};
+  return {parse_net_role(name)};
 }
 
 std::vector<std::string> input_names(NetRole r) {

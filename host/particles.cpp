@@ -35,6 +35,17 @@ void HostParticles::append(const HostParticles& o) {
   kind.insert(kind.end(), o.kind.begin(), o.kind.end());
 }
 
+HostParticles with_fluid(const HostParticles& boundary, Span<const Vec3> x, Span<const Vec3> u) {
+  FGN_EXPECTS(x.size() == u.size(), "with_fluid: ", x.size(), " positions but ", u.size(), " velocities");
+  HostParticles all;
+  all.reserve(boundary.size() + x.size());
+  for (std::size_t i = 0; i < boundary.size(); ++i)
+    if (boundary.kind[i] != ParticleKind::fluid) all.push_back(boundary.position[i], boundary.velocity[i], boundary.kind[i]);
+  for (std::size_t i = 0; i < x.size(); ++i) all.push_back(x[i], u[i], ParticleKind::fluid);
+  all.sort_by_kind();
+  return all;
+}
+
 ParticleCounts HostParticles::counts() const {
   ParticleCounts c;
   for (ParticleKind k : kind) {

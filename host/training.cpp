@@ -542,16 +542,12 @@ std::vector<NetFrameError> evaluate_network(Context& ctx, const TrainingData& da
       // The frame's state after the collision (x**, u**), boundary first, and the MPS labels.
       const LabelFrame& fr = scene.frames[f];
       const IntermediateStates st = intermediate_states(fr, scene.info.physics.dt);
-      HostParticles all = scene.boundary;
-      std::vector<float> p_label(all.size() + fr.fluid(), 0.f);
+      const HostParticles all = with_fluid(scene.boundary, Span<const Vec3>(st.x_2star.data(), fr.fluid()),
+                                           Span<const Vec3>(st.v_2star.data(), fr.fluid()));
+      std::vector<float> p_label(all.size(), 0.f);
       for (std::size_t w = 0; w < fr.wall_index.size(); ++w) p_label[fr.wall_index[w]] = fr.wall_p[w];
-      for (std::size_t i = 0; i < fr.fluid(); ++i) {
-        all.push_back(st.x_2star[i], st.v_2star[i], ParticleKind::fluid);
-        p_label[scene.boundary.size() + i] = fr.p[i];
-      }
-      Scene sc;
-      sc.physics = scene.info.physics;
-      sc.solver.mps = scene.info.mps;
+      for (std::size_t i = 0; i < fr.fluid(); ++i) p_label[scene.boundary.size() + i] = fr.p[i];
+      const Scene sc = scene_of(scene.info);
       const auto residual = [&](const std::vector<float>& p) {
         return pressure_equation_residual(sc, scene.info.lattice, all, Span<const float>(p.data(), p.size())).relative();
       };

@@ -52,13 +52,7 @@ const std::string& small_dataset() {
     Context ctx(Backend::cpu);
     MpsSolver solver(ctx, scene, initial);
     DatasetWriter writer(p, true);
-    DatasetSceneInfo info;
-    info.name = "small";
-    info.split = "train";
-    info.physics = scene.physics;
-    info.mps = scene.solver.mps;
-    info.lattice = solver.lattice();
-    writer.begin_scene(info, initial);
+    writer.begin_scene(dataset_scene_info(scene, solver.lattice(), "train"), initial);
     LabelRecorder rec(scene.solver.mps.surface_beta, solver.lattice().n0, 1,
                       [&](const LabelFrame& f) { writer.write_frame(f); });
     solver.set_observer(&rec);

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "cli/commands.hpp"
+#include "cli/output_file.hpp"
 #include "cli/progress.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/context.hpp"
@@ -48,13 +49,6 @@ struct Stats {
   double mean() const { return n ? sum / static_cast<double>(n) : 0.0; }
 };
 
-HostParticles initial_state(const HostParticles& boundary, const TrajectoryFrame& f) {
-  HostParticles all = boundary;
-  for (std::size_t i = 0; i < f.size(); ++i) all.push_back(f.position[i], f.velocity[i], ParticleKind::fluid);
-  all.sort_by_kind();
-  return all;
-}
-
 int run_rollout(const RolloutOptions& o) {
   const Scene scene = load_scene(o.scene);
   const TrajectoryReader run(o.run), ref(o.reference);
@@ -62,17 +56,16 @@ int run_rollout(const RolloutOptions& o) {
   const HostParticles boundary = ref.boundary();
   // η* = n0 from the ground truth's first frame (the scene's initial state).
   const TrajectoryFrame first = ref.read_frame(0);
-  const HostParticles init = initial_state(boundary, first);
+  const HostParticles init = with_fluid(boundary, Span<const Vec3>(first.position.data(), first.size()),
+                                        Span<const Vec3>(first.velocity.data(), first.size()));
   const LatticeConstants lattice = initial_lattice_constants(init, scene.physics.l0, scene.solver.mps.re_number_density,
                                                              scene.solver.mps.re_laplacian);
   // Frames are matched by simulated time (runs at different dt compare at equal times).
   std::filesystem::create_directories(o.out);
   const std::string label = o.label.empty() ? run.metadata().solver : o.label;
   const std::string csv_path = o.out + "/rollout_metrics.csv";
-  std::FILE* csv = std::fopen(csv_path.c_str(), "w");
-  FGN_EXPECTS(csv != nullptr, "cannot write ", csv_path);
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> closer(csv, &std::fclose);
-  std::fprintf(csv, "time_s,run_step,reference_step,chamfer_m,density_deviation_run,density_deviation_reference,"
+  const OutputFile csv = open_output(csv_path, "the rollout metrics");
+  std::fprintf(csv.get(), "time_s,run_step,reference_step,chamfer_m,density_deviation_run,density_deviation_reference,"
                     "interior_density_deviation_run,interior_density_deviation_reference,divergence_run,"
                     "divergence_reference,fluid_run,fluid_reference\n");
   std::vector<double> t, cd, ddr, ddg, dvr, dvg;
@@ -91,7 +84,7 @@ int run_rollout(const RolloutOptions& o) {
                                           Span<const Vec3>(fr.velocity.data(), fr.size()));
     const FieldMetrics mg = field_metrics(scene, lattice, boundary, Span<const Vec3>(fg.position.data(), fg.size()),
                                           Span<const Vec3>(fg.velocity.data(), fg.size()));
-    std::fprintf(csv, "%.6f,%lld,%lld,%.6e,%.6e,%.6e,%.6e,%.6e,%.6e,%.6e,%zu,%zu\n", ri.time,
+    std::fprintf(csv.get(), "%.6f,%lld,%lld,%.6e,%.6e,%.6e,%.6e,%.6e,%.6e,%.6e,%zu,%zu\n", ri.time,
                  static_cast<long long>(ri.step), static_cast<long long>(ref.frame_info(j).step), c,
                  mr.density_deviation_mean, mg.density_deviation_mean, mr.interior_density_deviation_mean,
                  mg.interior_density_deviation_mean, mr.divergence_mean, mg.divergence_mean, mr.fluid, mg.fluid);
@@ -117,11 +110,9 @@ int run_rollout(const RolloutOptions& o) {
 
   // Summary (Markdown), as the paper's Table 1.
   const std::string md_path = o.out + "/rollout_summary.md";
-  std::FILE* md = std::fopen(md_path.c_str(), "w");
-  FGN_EXPECTS(md != nullptr, "cannot write ", md_path);
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> md_closer(md, &std::fclose);
+  const OutputFile md = open_output(md_path, "the rollout summary");
   auto line = [&](const char* fmt, auto... args) {
-    std::fprintf(md, fmt, args...);
+    std::fprintf(md.get(), fmt, args...);
     std::printf(fmt, args...);
   };
   line("%s", "");
@@ -167,19 +158,12 @@ int run_nets(const NetsOptions& o) {
   const nn::FgnModel model = nn::load_model(o.model);
   const TrainingData data = load_training_data(o.data);
   Context ctx(backend);
-  std::vector<nn::NetRole> roles;
-  if (o.net == "all") {
-    roles = {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure};
-  } else {
-    roles = {nn::parse_net_role(o.net)};
-  }
-  std::FILE* csv = nullptr;
+  const std::vector<nn::NetRole> roles = nn::parse_net_roles(o.net);
+  OutputFile csv;
   if (!o.out.empty()) {
-    csv = std::fopen(o.out.c_str(), "w");
-    FGN_EXPECTS(csv != nullptr, "cannot write ", o.out);
-    std::fprintf(csv, "net,scene,frame,rows,loss,nmae,relative_l1,rmse,tolerance,label_tolerance\n");
+    csv = open_output(o.out, "the per-frame errors");
+    std::fprintf(csv.get(), "net,scene,frame,rows,loss,nmae,relative_l1,rmse,tolerance,label_tolerance\n");
   }
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> closer(csv, [](std::FILE* f) { return f ? std::fclose(f) : 0; });
   std::printf("| net | frames | loss (standardised) | normalised MAE (eq. 31) | relative L1 (pooled) | RMSE | relative tolerance "
               "(eq. 32) | MPS label's tolerance |\n|---|---|---|---|---|---|---|---|\n");
   for (nn::NetRole role : roles) {
@@ -218,7 +202,7 @@ int run_nets(const NetsOptions& o) {
     std::fflush(stdout);
     if (csv)
       for (const auto& e : errs)
-        std::fprintf(csv, "%s,%zu,%zu,%zu,%.6e,%.6e,%.6e,%.6e,%.6e,%.6e\n", nn::to_string(role), e.scene, e.frame,
+        std::fprintf(csv.get(), "%s,%zu,%zu,%zu,%.6e,%.6e,%.6e,%.6e,%.6e,%.6e\n", nn::to_string(role), e.scene, e.frame,
                      e.rows, e.loss, e.nmae, e.relative_l1, e.rmse, e.tolerance, e.label_tolerance);
   }
   return 0;
@@ -244,18 +228,15 @@ int run_steps(const StepsOptions& o) {
       const DatasetSceneInfo& info = r.scene(k);
       const std::size_t frames = r.num_frames(k);
       if (frames < 3) continue;
-      Scene scene;
-      scene.name = info.name;
-      scene.physics = info.physics;
-      scene.solver.mps = info.mps;
+      const Scene scene = scene_of(info);
       const HostParticles& boundary = r.boundary(k);
       const std::size_t every = std::max<std::size_t>(1, (frames - 2) / std::max<std::size_t>(1, o.frames_per_scene));
       for (std::size_t f = 0; f + 2 < frames; f += every) {
         const LabelFrame a = r.read_frame(k, f), b = r.read_frame(k, f + 1), c = r.read_frame(k, f + 2);
         FGN_EXPECTS(b.step == a.step + 1 && c.step == a.step + 2, path, ": scene '", info.name,
                     "' is not recorded every step (record it with fgn generate --every 1)");
-        HostParticles state = boundary;
-        for (std::size_t i = 0; i < a.fluid(); ++i) state.push_back(a.x[i], a.v[i], ParticleKind::fluid);
+        const HostParticles state = with_fluid(boundary, Span<const Vec3>(a.x.data(), a.fluid()),
+                                               Span<const Vec3>(a.v.data(), a.fluid()));
         // Particle ids of the solver are its initial indices: map them back to the frame's ids.
         std::vector<std::uint32_t> frame_id(state.size(), 0);
         for (std::size_t i = 0; i < a.fluid(); ++i) frame_id[boundary.size() + i] = a.id[i];

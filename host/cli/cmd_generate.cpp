@@ -80,13 +80,8 @@ int run_generate(const GenerateOptions& o) {
     const HostParticles initial = build_particles(scene);
     Context ctx(backend);
     MpsSolver solver(ctx, scene, initial);
-    DatasetSceneInfo info;
-    info.name = scene.name;
+    DatasetSceneInfo info = dataset_scene_info(scene, solver.lattice(), o.split);
     info.source = jobs[k].source;
-    info.split = o.split;
-    info.physics = scene.physics;
-    info.mps = scene.solver.mps;
-    info.lattice = solver.lattice();
     writer.begin_scene(info, initial);
     LabelRecorder recorder(scene.solver.mps.surface_beta, solver.lattice().n0, o.every,
                            [&](const LabelFrame& f) { writer.write_frame(f); });

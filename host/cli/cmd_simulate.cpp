@@ -9,6 +9,7 @@
 #include <string>
 
 #include "cli/commands.hpp"
+#include "cli/output_file.hpp"
 #include "cli/progress.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/build_info.hpp"
@@ -218,9 +219,8 @@ int run_simulation(const SimulateOptions& o) {
                  static_cast<long long>(scene.output.every), log_path.c_str());
   }
   write_state(writer, run->particles(), 0, 0.0);
-  std::FILE* log = std::fopen(log_path.c_str(), "w");
-  FGN_EXPECTS(log != nullptr, "cannot write the step log ", log_path);
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> log_closer(log, &std::fclose);
+  const OutputFile log_file = open_output(log_path, "the step log");
+  std::FILE* log = log_file.get();
   std::fprintf(log, "%s\n", run->log_header());
 
   interrupted = 0;

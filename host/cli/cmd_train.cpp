@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "cli/commands.hpp"
+#include "cli/output_file.hpp"
 #include "cli/progress.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/build_info.hpp"
@@ -31,12 +32,7 @@ struct TrainCommand {
 
 int run_train(const TrainCommand& c) {
   const Backend backend = resolve_backend(c.backend);
-  std::vector<nn::NetRole> roles;
-  if (c.net == "all") {
-    roles = {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure};
-  } else {
-    roles = {nn::parse_net_role(c.net)};
-  }
+  const std::vector<nn::NetRole> roles = nn::parse_net_roles(c.net);
   FGN_EXPECTS(!c.resume || roles.size() == 1, "--resume continues one network: give --net");
   if (!c.overwrite) {
     std::ifstream exists(c.out);
@@ -52,13 +48,11 @@ int run_train(const TrainCommand& c) {
   model.l0 = data.l0;
   model.dt = data.dt;
   model.description = "FGN model trained by fgn train on " + std::to_string(data.scenes.size()) + " scenes";
-  std::FILE* log = nullptr;
+  OutputFile log;
   if (!c.log.empty()) {
-    log = std::fopen(c.log.c_str(), "w");
-    FGN_EXPECTS(log != nullptr, "cannot write the training log ", c.log);
-    std::fprintf(log, "net,epoch,train_loss,holdout_loss,learning_rate,seconds,ms_per_step,steps\n");
+    log = open_output(c.log, "the training log");
+    std::fprintf(log.get(), "net,epoch,train_loss,holdout_loss,learning_rate,seconds,ms_per_step,steps\n");
   }
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> log_closer(log, [](std::FILE* f) { return f ? std::fclose(f) : 0; });
   Context ctx(backend);
   if (!c.quiet)
     std::fprintf(stderr, "fgn train: %zu scenes, %zu frames, l0 %g m, dt %g s, on %s\n", data.scenes.size(),
@@ -91,9 +85,9 @@ int run_train(const TrainCommand& c) {
         std::fprintf(stderr, "%-9s epoch %2d/%d  train %.4e  held out %.4e  lr %.2e  %.1f s (%.2f ms/step)\n", name,
                      r.epoch, st.epochs, r.train_loss, r.holdout_loss, r.learning_rate, r.seconds, r.ms_per_step);
       if (log) {
-        std::fprintf(log, "%s,%d,%.6e,%.6e,%.3e,%.3f,%.4f,%zu\n", name, r.epoch, r.train_loss, r.holdout_loss,
+        std::fprintf(log.get(), "%s,%d,%.6e,%.6e,%.3e,%.3f,%.4f,%zu\n", name, r.epoch, r.train_loss, r.holdout_loss,
                      r.learning_rate, r.seconds, r.ms_per_step, r.steps);
-        std::fflush(log);
+        std::fflush(log.get());
       }
     });
     model.slot(role) = std::move(net);

@@ -35,6 +35,11 @@ struct DatasetSceneInfo {
   std::string stopped;  // empty, or why the run stopped before its last step
 };
 
+// A scene's description for the dataset (name and source from the scene), and back: a Scene with
+// the physics and MPS settings of a dataset scene (no particles; what the solvers' coefficients need).
+DatasetSceneInfo dataset_scene_info(const Scene& scene, const LatticeConstants& lattice, const std::string& split);
+Scene scene_of(const DatasetSceneInfo& info);
+
 struct LabelFrame {
   std::int64_t step = 0;  // the step these labels belong to (xⁿ is the state after `step` steps)
   std::vector<std::uint32_t> id;

@@ -49,6 +49,10 @@ struct HostParticles {
   void bounds(Vec3& lo, Vec3& hi) const;
 };
 
+// The wall and dummy particles of `boundary` (its fluid ones left out) followed by fluid particles at
+// x with velocities u, ordered dummy, wall, fluid: a run's state from its stored parts.
+HostParticles with_fluid(const HostParticles& boundary, Span<const Vec3> x, Span<const Vec3> u);
+
 // Views of a ParticleSet's arrays, for kernels and CPU loops.
 struct ParticleView {
   Span<Vec3> position;

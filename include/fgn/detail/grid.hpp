@@ -92,11 +92,11 @@ FGN_HD FGN_FORCEINLINE std::uint32_t load_index(const std::uint32_t* p) {
 #endif
 }
 
-// Calls f(j, point) for every point of the grid with distance2(point, q) < r2 and index j != self,
-// in a fixed order: stencil rows z-major then y, each row's points in cell order. The CPU and CUDA
-// neighbour lists are built by this one function, so they are identical entry for entry.
+// Calls row(begin, end) for each row of the 3 × 3 × 3 stencil around q's cell (clipped to the
+// grid), z-major then y: the range of the grid's sorted points the row's cells hold (a row's cells
+// are contiguous in cell order).
 template <class F>
-FGN_HD FGN_FORCEINLINE void for_each_neighbor(const GridView& g, Vec3 q, std::uint32_t self, float r2, F&& f) {
+FGN_HD FGN_FORCEINLINE void for_each_stencil_row(const GridView& g, Vec3 q, F&& row) {
   if (g.count == 0) return;
   const Int3 c = cell_of(g.spec, q);
   const int nx = g.spec.dims[0], ny = g.spec.dims[1], nz = g.spec.dims[2];
@@ -108,16 +108,24 @@ FGN_HD FGN_FORCEINLINE void for_each_neighbor(const GridView& g, Vec3 q, std::ui
   const int z1 = c.z < nz - 1 ? c.z + 1 : nz - 1;
   for (int z = z0; z <= z1; ++z) {
     for (int y = y0; y <= y1; ++y) {
-      const std::uint32_t row = cell_index(g.spec, Int3{0, y, z});
-      const std::uint32_t begin = load_index(g.cell_begin + row + x0);
-      const std::uint32_t end = load_index(g.cell_begin + row + x1 + 1);
-      for (std::uint32_t k = begin; k < end; ++k) {
-        const Float4 p = load_point(g.points + k);
-        const std::uint32_t j = bits_from_float(p.w);
-        if (j != self && distance2(xyz(p), q) < r2) f(j, p);
-      }
+      const std::uint32_t first = cell_index(g.spec, Int3{0, y, z});
+      row(load_index(g.cell_begin + first + x0), load_index(g.cell_begin + first + x1 + 1));
     }
   }
+}
+
+// Calls f(j, point) for every point of the grid with distance2(point, q) < r2 and index j != self,
+// in a fixed order: stencil rows z-major then y, each row's points in cell order. The CPU and CUDA
+// neighbour lists are built by this one function, so they are identical entry for entry.
+template <class F>
+FGN_HD FGN_FORCEINLINE void for_each_neighbor(const GridView& g, Vec3 q, std::uint32_t self, float r2, F&& f) {
+  for_each_stencil_row(g, q, [&](std::uint32_t begin, std::uint32_t end) {
+    for (std::uint32_t k = begin; k < end; ++k) {
+      const Float4 p = load_point(g.points + k);
+      const std::uint32_t j = bits_from_float(p.w);
+      if (j != self && distance2(xyz(p), q) < r2) f(j, p);
+    }
+  });
 }
 
 // The same walk split by stencil cell, for a warp that gives each of the 27 cells to one lane: cell

@@ -17,6 +17,7 @@ inline constexpr std::int64_t model_format_version = 1;
 enum class NetRole { advection, collision, pressure };
 const char* to_string(NetRole r);
 NetRole parse_net_role(const std::string& name);  // "advection", "collision", "pressure"
+std::vector<NetRole> parse_net_roles(const std::string& name);  // one of those, or "all" (in that order)
 
 // The features each network reads and what it predicts, in this build (their names are stored in
 // the model file and checked on loading):
