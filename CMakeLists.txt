@@ -109,10 +109,17 @@ if(NOT FGN_GIT_COMMIT)
 endif()
 target_compile_definitions(fgn_core PRIVATE FGN_GIT_COMMIT="${FGN_GIT_COMMIT}")
 
+# --- benchmark harness (fgn bench; bench/harness) --------------------------------------------------
+file(GLOB FGN_HARNESS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/harness/*.cpp)
+add_library(fgn_bench_harness STATIC ${FGN_HARNESS_SOURCES})
+target_link_libraries(fgn_bench_harness PUBLIC fgn_core nlohmann_json::nlohmann_json)
+target_include_directories(fgn_bench_harness PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/bench
+                           PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/host)
+
 # --- command-line tool ------------------------------------------------------------------------------
 file(GLOB FGN_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/host/cli/*.cpp)
 add_executable(fgn ${FGN_CLI_SOURCES})
-target_link_libraries(fgn PRIVATE fgn_core CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(fgn PRIVATE fgn_core fgn_bench_harness CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(fgn PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/host)
 
 # --- tests and benchmarks -------------------------------------------------------------------------

@@ -85,6 +85,41 @@ void memory_info(std::size_t& free_bytes, std::size_t& total_bytes) {
   FGN_CUDA_CHECK(cudaMemGetInfo(&free_bytes, &total_bytes));
 }
 
+namespace {
+// FP32 units per SM: 64 on Volta, Turing and the A100 (cc 7.x, 8.0), 128 on the other Ampere,
+// Ada, Hopper and Blackwell parts (cc 8.6, 8.7, 8.9, 9.0, 10.x, 12.x).
+int fp32_lanes_per_sm(int major, int minor) {
+  if (major < 8) return 64;
+  if (major == 8 && minor == 0) return 64;
+  return 128;
+}
+}  // namespace
+
+DevicePeak device_peak() {
+  int dev = 0;
+  FGN_CUDA_CHECK(cudaGetDevice(&dev));
+  cudaDeviceProp p{};
+  FGN_CUDA_CHECK(cudaGetDeviceProperties(&p, dev));
+  // Clocks through the attributes: cudaDeviceProp's clock fields are deprecated (gone in CUDA 13).
+  int clock_khz = 0, memory_clock_khz = 0, bus_bits = 0, sms = 0;
+  FGN_CUDA_CHECK(cudaDeviceGetAttribute(&clock_khz, cudaDevAttrClockRate, dev));
+  FGN_CUDA_CHECK(cudaDeviceGetAttribute(&memory_clock_khz, cudaDevAttrMemoryClockRate, dev));
+  FGN_CUDA_CHECK(cudaDeviceGetAttribute(&bus_bits, cudaDevAttrGlobalMemoryBusWidth, dev));
+  FGN_CUDA_CHECK(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, dev));
+  DevicePeak d;
+  d.name = p.name;
+  d.cc_major = p.major;
+  d.cc_minor = p.minor;
+  d.sm_count = sms;
+  d.fp32_lanes_per_sm = fp32_lanes_per_sm(p.major, p.minor);
+  d.clock_mhz = clock_khz / 1000.0;
+  d.memory_clock_mhz = memory_clock_khz / 1000.0;
+  d.memory_bus_bits = bus_bits;
+  d.fp32_gflops = static_cast<double>(sms) * d.fp32_lanes_per_sm * 2.0 * (clock_khz * 1e3) / 1e9;
+  d.memory_gbs = 2.0 * (memory_clock_khz * 1e3) * (bus_bits / 8.0) / 1e9;
+  return d;
+}
+
 }  // namespace fgn::detail::cuda
 
 namespace fgn::detail::cuda {

@@ -22,6 +22,7 @@ StreamHandle stream_create() { no_cuda(); }
 void stream_destroy(StreamHandle) noexcept {}
 void stream_synchronize(StreamHandle) { no_cuda(); }
 void memory_info(std::size_t&, std::size_t&) { no_cuda(); }
+DevicePeak device_peak() { no_cuda(); }
 void* event_create() { no_cuda(); }
 void event_destroy(void*) noexcept {}
 void event_record(void*, StreamHandle) { no_cuda(); }

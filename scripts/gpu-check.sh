@@ -3,7 +3,7 @@
 # and racecheck), the benchmarks, the full-resolution dam-break validation and a paper-size dataset
 # generation. Everything is logged; $OUT (or ./gpu-out) receives summary.txt, logs.tar.gz (all logs
 # and JSON results) and the validation plots. A summary is printed last.
-#   scripts/gpu-check.sh [STAGE...]   stages: test cudatest sanitize bench fgnbench train validate generate model
+#   scripts/gpu-check.sh [STAGE...]   stages: test cudatest sanitize bench fgnbench harness train validate generate model
 #                                     (default: test sanitize bench fgnbench)
 #   environment: FGN_CUDA_ARCH (default 90)
 set -uo pipefail
@@ -78,6 +78,13 @@ if has fgnbench; then
     --scenes scenes/dam_collapse_4k.json,scenes/dam_collapse_30k.json,scenes/dam_collapse_200k.json,scenes/dam_collapse_1m.json \
     --json "$work/bench_fgn.json"
   grep -E '^\| dam|^\| scene' "$work/bench.txt" | tail -9 | tee -a "$summary"
+fi
+
+if has harness; then
+  # fgn bench all: breakdown, scaling, accuracy, kernels; the results folder goes to $OUT.
+  step fgn_bench_all 560 "$work/harness.log" "$fgn" bench all --backend cuda -o "$work/bench-results"
+  mkdir -p "$out/bench-results" && cp "$work"/bench-results/* "$out/bench-results/" 2>/dev/null
+  grep -E '^\| ' "$work/bench-results/results.md" 2>/dev/null | head -60 | tee -a "$summary"
 fi
 
 if has train; then

@@ -75,6 +75,10 @@ const std::map<std::string, Counts>& expected_counts() {
     t["reference_water_box.json"] = {9000, 23560, 28296};
     t["validation/dam_break_2d.json"] = fluid(25 * 4 * 50) + open_tank(125, 4, 100);
     t["validation/dam_break_2d_coarse.json"] = fluid(10 * 4 * 20) + open_tank(50, 4, 25);
+    // The resolution study at a = 0.25 m (validation/README.md): l0 = 0.025, a/15, 0.0125 m.
+    t["validation/dam_break_2d_l0_025.json"] = fluid(10 * 4 * 20) + open_tank(50, 4, 40);
+    t["validation/dam_break_2d_l0_0167.json"] = fluid(15 * 4 * 30) + open_tank(75, 4, 60);
+    t["validation/dam_break_2d_l0_0125.json"] = fluid(20 * 4 * 40) + open_tank(100, 4, 80);
 
     // Training and test scenes (reference §8): 3 × 2 m tanks are 60 × 40 cells, 2 × 2 m tanks 40 × 40,
     // walls to z = 2.05 m (41 levels). The tank counts equal the reference's (22688 wall / 25792 dummy

@@ -13,5 +13,6 @@ void add_validate_command(CLI::App& app);
 void add_render_command(CLI::App& app);
 void add_train_command(CLI::App& app);
 void add_eval_command(CLI::App& app);
+void add_bench_command(CLI::App& app);
 
 }  // namespace fgn::cli

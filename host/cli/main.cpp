@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
   fgn::cli::add_render_command(app);
   fgn::cli::add_train_command(app);
   fgn::cli::add_eval_command(app);
+  fgn::cli::add_bench_command(app);
 
   try {
     app.parse(argc, argv);

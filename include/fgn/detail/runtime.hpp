@@ -35,6 +35,20 @@ void stream_destroy(StreamHandle s) noexcept;
 void stream_synchronize(StreamHandle s);
 // Free and total device memory in bytes.
 void memory_info(std::size_t& free_bytes, std::size_t& total_bytes);
+
+// The current device's arithmetic and memory peaks from its properties (nothing is measured).
+struct DevicePeak {
+  std::string name;
+  int cc_major = 0, cc_minor = 0;  // compute capability
+  int sm_count = 0;
+  int fp32_lanes_per_sm = 0;       // FP32 units per SM for this compute capability
+  double clock_mhz = 0;            // peak SM clock
+  double memory_clock_mhz = 0;     // peak memory clock
+  int memory_bus_bits = 0;
+  double fp32_gflops = 0;          // sm_count × clock × lanes × 2 (a fused multiply-add counts 2 flops)
+  double memory_gbs = 0;           // memory clock × 2 (double data rate) × bus width / 8
+};
+DevicePeak device_peak();
 }  // namespace cuda
 
 }  // namespace fgn::detail
