@@ -89,16 +89,14 @@ struct FgnSolver::Impl {
   FgnStepStats stats;
   std::unique_ptr<StageTimer> timer;
 
-  Impl(Context& context, const Scene& s, const HostParticles& initial, const nn::FgnModel& model,
-       const LatticeConstants* given)
+  Impl(Context& context, const Scene& s, ParticleSet particles, const nn::FgnModel& model,
+       const LatticeConstants& lat, const Aabb& dom, std::int64_t start_step, std::size_t removed)
       : ctx(context),
         scene(s),
-        lattice(given ? *given
-                      : initial_lattice_constants(initial, s.physics.l0, s.solver.mps.re_number_density,
-                                                  s.solver.mps.re_laplacian)),
+        lattice(lat),
         c(detail::mps::make_coefficients(s, lattice)),
-        domain(scene_domain(s, initial)),
-        ps(initial, context.space()),
+        domain(dom),
+        ps(std::move(particles)),
         adv(model.net(nn::NetRole::advection), context.space()),
         col(model.net(nn::NetRole::collision), context.space()),
         prs(model.net(nn::NetRole::pressure), context.space()),
@@ -116,7 +114,11 @@ struct FgnSolver::Impl {
         dv(context.space()),
         divergence(context.space()),
         carry(context.space()),
-        book(context, ps) {
+        book(context, ps),
+        steps(start_step) {
+    book.set_removed(removed);
+    stats.step = steps;
+    stats.removed = removed;
     const auto nb = static_cast<std::uint32_t>(ps.boundary_count());
     const Span<const Vec3> boundary(ps.position.data(), nb);
     builder.set_boundary(ctx, boundary);
@@ -222,7 +224,30 @@ struct FgnSolver::Impl {
 FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& model,
                      const std::string& model_path, const LatticeConstants* lattice) {
   nn::check_model_for_scene(model, model_path, scene);
-  impl_ = std::make_unique<Impl>(ctx, scene, initial, model, lattice);
+  impl_ = std::make_unique<Impl>(ctx, scene, ParticleSet(initial, ctx.space()), model,
+                                 lattice ? *lattice
+                                         : initial_lattice_constants(initial, scene.physics.l0,
+                                                                     scene.solver.mps.re_number_density,
+                                                                     scene.solver.mps.re_laplacian),
+                                 scene_domain(scene, initial), 0, 0);
+}
+
+FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const SolverState& state, const nn::FgnModel& model,
+                     const std::string& model_path) {
+  nn::check_model_for_scene(model, model_path, scene);
+  check_solver_state(state, "FGN solver state");
+  impl_ = std::make_unique<Impl>(ctx, scene, particle_set_from(state, ctx.space()), model, state.lattice,
+                                 state.domain, state.step, state.removed);
+}
+
+SolverState FgnSolver::state() const {
+  SolverState s;
+  copy_particles(impl_->ps, s);
+  s.step = impl_->steps;
+  s.removed = impl_->book.removed();
+  s.lattice = impl_->lattice;
+  s.domain = impl_->domain;
+  return s;
 }
 FgnSolver::~FgnSolver() = default;
 

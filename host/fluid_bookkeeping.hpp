@@ -40,6 +40,8 @@ class FluidBookkeeping {
   std::uint64_t clamped_total() const { return clamped_total_; }
   void restore();
   std::size_t removed() const { return removed_; }
+  // A run continued from a saved state starts with that state's count.
+  void set_removed(std::size_t n) { removed_ = n; }
 
  private:
   struct Copy {

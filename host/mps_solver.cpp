@@ -90,11 +90,14 @@ struct MpsSolver::Impl {
   MpsObserver* observer = nullptr;
   std::unique_ptr<StageTimer> timer;
 
-  Impl(Context& context, const Scene& s, const HostParticles& initial)
+  Impl(Context& context, const Scene& s, ParticleSet particles, const LatticeConstants& lat, const Aabb& dom,
+       std::int64_t start_step, std::size_t removed)
       : ctx(context),
         scene(s),
         settings(s.solver.mps),
-        ps(initial, context.space()),
+        lattice(lat),
+        domain(dom),
+        ps(std::move(particles)),
         boundary_grid(context.space()),
         fluid_grid(context.space()),
         list_n(context.space()),
@@ -110,13 +113,15 @@ struct MpsSolver::Impl {
         rhs(context.space()),
         solution(context.space()),
         cg(context.space()),
-        book(context, ps) {
-    lattice = initial_lattice_constants(initial, scene.physics.l0, settings.re_number_density, settings.re_laplacian);
+        book(context, ps),
+        steps(start_step) {
     c = detail::mps::make_coefficients(scene, lattice);
     FGN_EXPECTS(settings.re_number_density <= settings.re_laplacian,
                 "solver.mps.re_number_density must not exceed solver.mps.re_laplacian");
+    book.set_removed(removed);
+    stats.step = steps;
+    stats.removed = removed;
 
-    domain = scene_domain(scene, initial);
     const GridSpec spec = make_grid(domain.min, domain.max, c.re_lap);
     boundary_grid.set_spec(spec);
     fluid_grid.set_spec(spec);
@@ -246,7 +251,27 @@ struct MpsSolver::Impl {
 };
 
 MpsSolver::MpsSolver(Context& ctx, const Scene& scene, const HostParticles& initial)
-    : impl_(std::make_unique<Impl>(ctx, scene, initial)) {}
+    : impl_(std::make_unique<Impl>(ctx, scene, ParticleSet(initial, ctx.space()),
+                                   initial_lattice_constants(initial, scene.physics.l0,
+                                                             scene.solver.mps.re_number_density,
+                                                             scene.solver.mps.re_laplacian),
+                                   scene_domain(scene, initial), 0, 0)) {}
+
+MpsSolver::MpsSolver(Context& ctx, const Scene& scene, const SolverState& state) {
+  check_solver_state(state, "MPS solver state");
+  impl_ = std::make_unique<Impl>(ctx, scene, particle_set_from(state, ctx.space()), state.lattice, state.domain,
+                                 state.step, state.removed);
+}
+
+SolverState MpsSolver::state() const {
+  SolverState s;
+  copy_particles(impl_->ps, s);
+  s.step = impl_->steps;
+  s.removed = impl_->book.removed();
+  s.lattice = impl_->lattice;
+  s.domain = impl_->domain;
+  return s;
+}
 MpsSolver::~MpsSolver() = default;
 
 void MpsSolver::step() { impl_->step(); }

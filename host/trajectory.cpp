@@ -237,6 +237,10 @@ struct TrajectoryWriter::Impl {
   bool closed = false, failed = false;
 
   void create(const TrajectoryMetadata& md, const HostParticles& boundary);
+  // reopen(): the frames up to keep_through and the file's layout, then the table cut in place.
+  void keep_frames(std::int64_t keep_through);
+  void cut_frame_table();
+  void rebuild();
   void append(std::int64_t step, double time, std::uint64_t offset, Span<const Vec3> position,
               Span<const Vec3> velocity, Span<const float> pressure, Span<const float> number_density,
               Span<const std::uint32_t> id);
@@ -371,6 +375,119 @@ TrajectoryWriter::TrajectoryWriter(const std::string& path, const TrajectoryMeta
     std::filesystem::remove(m.xdmf_path, ec);
     throw;
   }
+}
+
+void TrajectoryWriter::Impl::keep_frames(std::int64_t keep_through) {
+  const TrajectoryReader r(path);
+  frames.clear();
+  fluid_rows = 0;
+  for (std::size_t k = 0; k < r.num_frames(); ++k) {
+    const TrajectoryFrameInfo f = r.frame_info(k);
+    if (f.step > keep_through) break;
+    frames.push_back({f.step, f.time, f.offset, f.count});
+    if (f.count > 0) fluid_rows = f.offset + f.count;
+  }
+}
+
+// In one SWMR session: read the layout, then shrink the four /frames datasets to the frames kept
+// (count first; a reader takes the shortest of them, so each step leaves a consistent table). The
+// /fluid arrays keep their length: rows past the last frame kept belong to no frame, and the next
+// frames overwrite them as a killed frame's rows would be. Nothing a kept frame uses is rewritten.
+void TrajectoryWriter::Impl::cut_frame_table() {
+  h5::PropList fapl = writer_fapl();
+  // The property h5clear sets: clear the superblock's "open for writing" flags that a writer killed
+  // inside a frame leaves (HDF5 refuses to open such a file for writing otherwise).
+  hbool_t clear_flags = 1;
+  if (H5Pset(fapl, "clear_status_flags", &clear_flags) < 0) H5Eclear2(H5E_DEFAULT);
+  h5::File file = h5::open_file(path, H5F_ACC_RDWR | H5F_ACC_SWMR_WRITE, fapl);
+  // Such a writer may also have left blocks past the end of allocation the superblock records (its
+  // data and metadata reach the disk before the superblock's new end): move that end to the end of
+  // the file, rounded up to a page, so that new allocations cannot overlap them (h5clear --increment).
+  haddr_t eoa = 0;
+  h5::check(H5Fget_eoa(file, &eoa), path, "cannot get the end of allocation");
+  std::error_code ec;
+  const std::uintmax_t eof = std::filesystem::file_size(path, ec);
+  if (ec) throw Error(path + ": cannot get the file size: " + ec.message());
+  const hsize_t end = std::max<hsize_t>(eoa, eof);
+  h5::check(H5Fincrement_filesize(file, (os_page_size - end % os_page_size) % os_page_size), path,
+            "cannot extend the end of allocation to the end of the file");
+
+  h5::Dataset position = h5::open_dataset(file, path_fluid_position);
+  h5::PropList dcpl(h5::check_id(H5Dget_create_plist(position), position, "", "cannot get the creation properties"));
+  hsize_t chunk[2] = {0, 0};
+  if (H5Pget_chunk(dcpl, 2, chunk) < 1 || chunk[0] < 1 || chunk[0] > static_cast<hsize_t>(std::numeric_limits<int>::max()))
+    throw Error(h5::where(position) + ": not a chunked dataset (cannot continue the trajectory)");
+  options.chunk_particles = static_cast<int>(chunk[0]);
+  options.compress = H5Pget_nfilters(dcpl) > 0;
+  h5::Dataset boundary = h5::open_dataset(file, path_boundary_position);
+  boundary_count = h5::shape(boundary).at(0);
+
+  for (const char* name : {path_frames_count, path_frames_offset, path_frames_time, path_frames_step}) {
+    h5::Dataset ds = h5::open_dataset(file, name);
+    if (h5::shape(ds).at(0) != frames.size()) h5::set_rows(ds, frames.size());
+    h5::flush(ds);
+  }
+  h5::check(H5Fflush(file, H5F_SCOPE_LOCAL), path, "cannot flush the cut frame table");
+  h5::check(file.close(), path, "cannot close the trajectory file after cutting its frame table");
+}
+
+// A file HDF5 will not open for writing (a writer killed at the moment its superblock claimed more
+// bytes than were written yet): its frames are copied into a new file that replaces it.
+void TrajectoryWriter::Impl::rebuild() {
+  const std::string tmp = path + ".rebuild.tmp";
+  {
+    const TrajectoryReader r(path);
+    TrajectoryWriterOptions o;
+    o.overwrite = true;
+    o.xdmf = false;
+    {
+      // The layout of the old file, read through the SWMR reader's open.
+      h5::PropList fapl = h5::file_access({false, /*file_locking=*/false, swmr_read_attempts});
+      h5::File file = h5::open_file(path, H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, fapl);
+      h5::Dataset position = h5::open_dataset(file, path_fluid_position);
+      h5::PropList dcpl(h5::check_id(H5Dget_create_plist(position), position, "", "cannot get the creation properties"));
+      hsize_t chunk[2] = {0, 0};
+      if (H5Pget_chunk(dcpl, 2, chunk) >= 1 && chunk[0] >= 1 &&
+          chunk[0] <= static_cast<hsize_t>(std::numeric_limits<int>::max()))
+        o.chunk_particles = static_cast<int>(chunk[0]);
+      o.compress = H5Pget_nfilters(dcpl) > 0;
+    }
+    TrajectoryWriter w(tmp, r.metadata(), r.boundary(), o);
+    for (std::size_t k = 0; k < frames.size(); ++k) w.write_frame(r.read_frame(k));
+    w.close();
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) throw Error(path + ": cannot replace the trajectory with its rebuilt copy: " + ec.message());
+}
+
+TrajectoryWriter TrajectoryWriter::reopen(const std::string& path, std::int64_t keep_through,
+                                          const TrajectoryWriterOptions& options) {
+  FGN_EXPECTS(!path.empty(), "trajectory writer: empty file path");
+  FGN_EXPECTS(!ends_with(path, ".xdmf"), path, ": a trajectory file must not end in .xdmf (the sidecar's name)");
+  TrajectoryWriter w;
+  w.impl_ = std::make_unique<Impl>();
+  Impl& m = *w.impl_;
+  m.path = path;
+  m.xdmf_path = trajectory_xdmf_path(path);
+  m.options = options;
+  m.keep_frames(keep_through);
+  try {
+    m.cut_frame_table();
+  } catch (const Error& first) {
+    try {
+      m.rebuild();
+      m.keep_frames(keep_through);
+      m.cut_frame_table();
+    } catch (const Error& second) {
+      throw Error(std::string("cannot continue the trajectory: ") + first.what() + "; rebuilding it failed too: " +
+                  second.what());
+    }
+  }
+  m.xdmf_file = xml_escape(std::filesystem::path(path).filename().string());
+  for (const FrameRecord& f : m.frames) m.xdmf_frames += xdmf_frame(m.xdmf_file, m.boundary_count, f);
+  if (m.options.xdmf) replace_xdmf_file(m.xdmf_path, m.xdmf_frames);
+  return w;
 }
 
 TrajectoryWriter::~TrajectoryWriter() = default;

@@ -31,3 +31,12 @@ target_compile_definitions(fgn_tests PRIVATE FGN_TEST_TEAR_WRITES="$<TARGET_FILE
 add_test(NAME Cli.SmokeOnASmallScene
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/smoke.sh $<TARGET_FILE:fgn> ${CMAKE_BINARY_DIR}/cli_smoke)
 set_tests_properties(Cli.SmokeOnASmallScene PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_NUM_THREADS=2")
+
+# Checkpoint and restart with real kills: fgn simulate SIGKILLed after a checkpoint, resumed, compared
+# byte for byte with an uninterrupted run (CPU backend).
+add_executable(fgn_test_trajectory_compare ${CMAKE_CURRENT_SOURCE_DIR}/tools/trajectory_compare.cpp)
+target_link_libraries(fgn_test_trajectory_compare PRIVATE fgn_core)
+add_test(NAME Cli.CheckpointSurvivesKills
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/checkpoint_kill.sh $<TARGET_FILE:fgn>
+                 $<TARGET_FILE:fgn_test_trajectory_compare> ${CMAKE_BINARY_DIR}/cli_checkpoint_kill)
+set_tests_properties(Cli.CheckpointSurvivesKills PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_NUM_THREADS=2")

@@ -1,7 +1,11 @@
 // `fgn simulate SCENE`: runs a scene with the FGN or the MPS solver and writes its trajectory (HDF5 +
-// XDMF sidecar), a per-step CSV log and, at the end, a summary.
+// XDMF sidecar), a per-step CSV log and, at the end, a summary. With --checkpoint-every it also
+// keeps a checkpoint of the solver state next to the trajectory, from which --resume continues a
+// run that was stopped or killed: same trajectory, same step log, the same steps bit for bit.
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -13,6 +17,7 @@
 #include "cli/progress.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/build_info.hpp"
+#include "fgn/checkpoint.hpp"
 #include "fgn/context.hpp"
 #include "fgn/error.hpp"
 #include "fgn/fgn_solver.hpp"
@@ -33,7 +38,9 @@ struct SimulateOptions {
   std::string model;
   std::string backend = "auto";
   std::string out, log;
+  std::string resume;  // trajectory to continue from its checkpoint
   std::int64_t steps = -1;
+  std::int64_t checkpoint_every = 0;
   std::int64_t every = -1;
   double dt = -1;
   double cg_tolerance = -1;
@@ -85,22 +92,31 @@ struct Runner {
   virtual std::string summary() const = 0;
   virtual const StageTimer* timer() const = 0;
   virtual std::uint32_t clamped() const = 0;
+  virtual SolverState state() const = 0;
 };
 
 struct MpsRunner : Runner {
   MpsSolver s;
   double iterations = 0, worst = 0;
   int capped = 0;
+  std::int64_t taken = 0;  // steps of this run (a resumed run counts from its checkpoint)
   MpsRunner(Context& ctx, const Scene& scene, const HostParticles& initial, bool timing, bool guard)
       : s(ctx, scene, initial) {
     s.enable_timing(timing);
     s.set_guard(guard);
   }
+  MpsRunner(Context& ctx, const Scene& scene, const SolverState& state, bool timing, bool guard)
+      : s(ctx, scene, state) {
+    s.enable_timing(timing);
+    s.set_guard(guard);
+  }
+  SolverState state() const override { return s.state(); }
   std::uint32_t clamped() const override { return s.last_stats().clamped; }
   void step() override {
     s.step();
     const MpsStepStats& st = s.last_stats();
     iterations += st.cg_iterations;
+    ++taken;
     worst = std::max(worst, st.cg_relative_residual);
     if (!st.cg_converged) ++capped;
   }
@@ -127,7 +143,7 @@ struct MpsRunner : Runner {
   }
   std::string summary() const override {
     std::ostringstream d;
-    const auto n = static_cast<double>(std::max<std::int64_t>(1, s.steps_taken()));
+    const auto n = static_cast<double>(std::max<std::int64_t>(1, taken));
     d << "CG " << iterations / n << " iterations/step (worst relative residual " << worst << ", " << capped
       << " steps at the iteration cap)";
     return d.str();
@@ -143,6 +159,13 @@ struct FgnRunner : Runner {
     s.enable_timing(timing);
     s.set_guard(guard);
   }
+  FgnRunner(Context& ctx, const Scene& scene, const SolverState& state, const nn::FgnModel& m,
+            const std::string& path, bool timing, bool guard)
+      : s(ctx, scene, state, m, path) {
+    s.enable_timing(timing);
+    s.set_guard(guard);
+  }
+  SolverState state() const override { return s.state(); }
   std::uint32_t clamped() const override { return s.last_stats().clamped; }
   void step() override { s.step(); }
   const ParticleSet& particles() const override { return s.particles(); }
@@ -168,6 +191,47 @@ struct FgnRunner : Runner {
   const StageTimer* timer() const override { return s.timer(); }
 };
 
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  FGN_EXPECTS(in.good(), "cannot read ", path);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// The step log of a resumed run: the rows up to `last_step` kept (later ones are simulated again, and
+// an unfinished last line is dropped), replaced atomically, then opened for appending.
+OutputFile continue_log(const std::string& path, std::int64_t last_step, const char* header) {
+  std::string kept = std::string(header) + "\n";
+  std::error_code ec;
+  if (std::filesystem::exists(path, ec)) {
+    const std::string text = read_text(path);
+    std::size_t begin = text.find('\n');
+    while (begin != std::string::npos && begin + 1 < text.size()) {
+      const std::size_t end = text.find('\n', begin + 1);
+      if (end == std::string::npos) break;  // no newline: the row a kill interrupted
+      const std::string line = text.substr(begin + 1, end - begin - 1);
+      char* stop = nullptr;
+      const long long step = std::strtoll(line.c_str(), &stop, 10);
+      if (stop == line.c_str() || *stop != ',' || step > last_step) break;
+      kept += line + "\n";
+      begin = end;
+    }
+  }
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out << kept;
+    out.close();
+    FGN_EXPECTS(out.good(), "cannot write the step log ", tmp);
+  }
+  std::filesystem::rename(tmp, path, ec);
+  FGN_EXPECTS(!ec, "cannot replace the step log ", path, ": ", ec.message());
+  OutputFile f(std::fopen(path.c_str(), "a"));
+  FGN_EXPECTS(f != nullptr, "cannot append to the step log ", path);
+  return f;
+}
+
 int run_simulation(const SimulateOptions& o) {
   Scene scene = load_scene(o.scene);
   if (o.steps >= 0) scene.run.steps = o.steps;
@@ -178,19 +242,69 @@ int run_simulation(const SimulateOptions& o) {
   const std::string solver =
       !o.solver.empty() ? o.solver : (scene.solver.type == SolverSettings::Type::fgn ? "fgn" : "mps");
   const Backend backend = resolve_backend(o.backend);
-  const std::string out = o.out.empty() ? default_output(scene) : o.out;
+  const bool resuming = !o.resume.empty();
+  FGN_EXPECTS(!resuming || o.out.empty() || o.out == o.resume, "--resume ", o.resume, " and -o ", o.out,
+              " name different trajectories (a resumed run continues the one --resume names)");
+  FGN_EXPECTS(!resuming || !o.overwrite, "--resume continues ", o.resume, "; it cannot be combined with --overwrite");
+  const std::string out = resuming ? o.resume : o.out.empty() ? default_output(scene) : o.out;
   const std::string log_path = o.log.empty() ? default_log(out) : o.log;
-
-  const HostParticles initial = build_particles(scene);
-  const ParticleCounts counts = initial.counts();
-  Context ctx(backend);
-  std::unique_ptr<Runner> run;
+  const std::string ckpt_path = checkpoint_path(out);
   std::string model_path;
   if (solver == "fgn") {
     model_path = !o.model.empty() ? o.model : !scene.solver.fgn.model.empty() ? scene.solver.fgn.model : default_model();
     FGN_EXPECTS(std::ifstream(model_path).good(), "model file ", model_path,
                 " not found (train one with fgn train, or pass --model)");
-    run = std::make_unique<FgnRunner>(ctx, scene, initial, nn::load_model(model_path), model_path, o.timing, o.guard);
+  }
+
+  // What a run continued from a checkpoint must match.
+  CheckpointRun identity;
+  std::string scene_text;
+  if (resuming || o.checkpoint_every > 0) {
+    identity.solver = solver;
+    identity.backend = to_string(backend);
+    identity.scene_file = o.scene;
+    std::vector<std::string> scene_files{o.scene};
+    if (scene.particles_file) scene_files.push_back(*scene.particles_file);
+    identity.scene_hash = file_content_hash(scene_files);
+    identity.model_file = model_path;
+    if (!model_path.empty()) identity.model_hash = file_content_hash({model_path});
+    identity.dt = scene.physics.dt;
+    identity.cg_tolerance = scene.solver.mps.cg_tolerance;
+    identity.cg_max_iterations = scene.solver.mps.cg_max_iterations;
+    identity.guard = o.guard;
+    scene_text = read_text(o.scene);
+  }
+  Checkpoint resumed;
+  if (resuming) {
+    std::error_code ec;
+    FGN_EXPECTS(std::filesystem::exists(out, ec), "--resume ", out, ": no such trajectory");
+    FGN_EXPECTS(std::filesystem::exists(ckpt_path, ec), ckpt_path, ": no checkpoint to resume ", out,
+                " from (runs write one with --checkpoint-every N)");
+    resumed = read_checkpoint(ckpt_path);
+    const std::vector<std::string> differences = checkpoint_mismatches(resumed.run, identity);
+    if (!differences.empty()) {
+      std::string what;
+      for (const std::string& d : differences) what += "\n  " + d;
+      throw Error(ckpt_path + ": the checkpoint does not match this run (run it with the options it was started with):" +
+                  what);
+    }
+    FGN_EXPECTS(resumed.state.step <= scene.run.steps, ckpt_path, ": the checkpoint is at step ", resumed.state.step,
+                ", beyond the run's last step ", scene.run.steps, " (--steps or the scene's run.steps)");
+  }
+
+  // A resumed run needs no initial lattice: its state and constants are the checkpoint's.
+  const HostParticles initial = resuming ? HostParticles{} : build_particles(scene);
+  const ParticleCounts counts = resuming ? resumed.state.particles.counts() : initial.counts();
+  Context ctx(backend);
+  std::unique_ptr<Runner> run;
+  if (solver == "fgn") {
+    const nn::FgnModel model = nn::load_model(model_path);
+    if (resuming)
+      run = std::make_unique<FgnRunner>(ctx, scene, resumed.state, model, model_path, o.timing, o.guard);
+    else
+      run = std::make_unique<FgnRunner>(ctx, scene, initial, model, model_path, o.timing, o.guard);
+  } else if (resuming) {
+    run = std::make_unique<MpsRunner>(ctx, scene, resumed.state, o.timing, o.guard);
   } else {
     run = std::make_unique<MpsRunner>(ctx, scene, initial, o.timing, o.guard);
   }
@@ -208,7 +322,14 @@ int run_simulation(const SimulateOptions& o) {
   TrajectoryWriterOptions wopt;
   wopt.overwrite = o.overwrite;
   wopt.compress = o.compress;
-  TrajectoryWriter writer(out, meta, initial, wopt);
+  TrajectoryWriter writer = resuming ? TrajectoryWriter::reopen(out, resumed.state.step, wopt)
+                                     : TrajectoryWriter(out, meta, initial, wopt);
+  // A checkpoint left next to a trajectory just replaced (or removed) belongs to another run: resuming
+  // this one from it would mix the two.
+  if (!resuming) {
+    std::error_code ec;
+    std::filesystem::remove(ckpt_path, ec);
+  }
 
   if (!o.quiet) {
     std::fprintf(stderr, "fgn simulate: %s (%s), %zu fluid + %zu wall + %zu dummy particles, %lld steps of %g s, %s%s%s on %s\n",
@@ -217,15 +338,38 @@ int run_simulation(const SimulateOptions& o) {
                  model_path.empty() ? "" : " with ", model_path.c_str(), device_description(backend).c_str());
     std::fprintf(stderr, "  writing %s every %lld steps, a per-step log to %s\n", out.c_str(),
                  static_cast<long long>(scene.output.every), log_path.c_str());
+    if (o.checkpoint_every > 0)
+      std::fprintf(stderr, "  a checkpoint every %lld steps to %s\n", static_cast<long long>(o.checkpoint_every),
+                   ckpt_path.c_str());
+    if (resuming)
+      std::fprintf(stderr, "  resuming from step %lld (t = %g s) of %s; %zu frames kept\n",
+                   static_cast<long long>(resumed.state.step), run->time(), ckpt_path.c_str(), writer.frames_written());
   }
-  write_state(writer, run->particles(), 0, 0.0);
-  const OutputFile log_file = open_output(log_path, "the step log");
+  if (!resuming) write_state(writer, run->particles(), 0, 0.0);
+  const OutputFile log_file =
+      resuming ? continue_log(log_path, resumed.state.step, run->log_header()) : open_output(log_path, "the step log");
   std::FILE* log = log_file.get();
-  std::fprintf(log, "%s\n", run->log_header());
+  if (!resuming) std::fprintf(log, "%s\n", run->log_header());
+
+  // The step at which the checkpoint on disk was taken (a resumed run starts with its own).
+  std::int64_t checkpointed = resuming ? resumed.state.step : -1;
+  const auto save_checkpoint = [&] {
+    if (o.checkpoint_every <= 0 || run->steps_taken() == checkpointed) return;
+    // The step log first, so that it holds every row up to the checkpoint's step (the trajectory
+    // already holds every frame up to it).
+    std::fflush(log);
+    Checkpoint ck;
+    ck.run = identity;
+    ck.state = run->state();
+    ck.scene_text = scene_text;
+    write_checkpoint(ckpt_path, ck);
+    checkpointed = run->steps_taken();
+  };
 
   interrupted = 0;
   auto previous = std::signal(SIGINT, on_interrupt);
-  Progress progress("step", scene.run.steps, o.quiet);
+  const std::int64_t first_step = run->steps_taken();
+  Progress progress("step", scene.run.steps, o.quiet, first_step);
   float max_speed = 0.f;
   std::uint64_t clamped = 0;
   std::int64_t clamped_steps = 0;
@@ -246,6 +390,7 @@ int run_simulation(const SimulateOptions& o) {
       run->log_row(log);
       const bool frame_due = step % scene.output.every == 0 || step == scene.run.steps;
       if (frame_due) write_state(writer, run->particles(), step, run->time());
+      if (o.checkpoint_every > 0 && (step % o.checkpoint_every == 0 || step == scene.run.steps)) save_checkpoint();
       std::ostringstream detail;
       detail << "t=" << run->time() << " s, " << run->progress() << ", max|u| " << run->max_speed() << " m/s, fluid "
              << run->fluid();
@@ -253,6 +398,7 @@ int run_simulation(const SimulateOptions& o) {
       progress.update(step, detail.str());
       if (interrupted) {
         if (!frame_due) write_state(writer, run->particles(), step, run->time());
+        save_checkpoint();
         progress.finish();
         std::fprintf(stderr, "fgn simulate: interrupted at step %lld; %zu frames are in %s\n",
                      static_cast<long long>(step), writer.frames_written(), out.c_str());
@@ -272,11 +418,13 @@ int run_simulation(const SimulateOptions& o) {
   }
   std::signal(SIGINT, previous);
   progress.finish();
+  // A run with nothing left to do (resumed at its last step) still ends with a checkpoint.
+  save_checkpoint();
   writer.close();
 
   if (!o.quiet) {
     const double wall = progress.elapsed_s();
-    const std::int64_t steps = run->steps_taken();
+    const std::int64_t steps = run->steps_taken() - first_step;
     std::fprintf(stderr, "done: %lld steps in %.2f s (%.3f ms/step), %zu frames in %s\n", static_cast<long long>(steps),
                  wall, steps > 0 ? 1e3 * wall / static_cast<double>(steps) : 0.0, writer.frames_written(), out.c_str());
     std::fprintf(stderr, "  fluid %zu (removed %zu), max speed %.3f m/s; %s\n", run->fluid(), run->removed(), max_speed,
@@ -317,6 +465,12 @@ void add_simulate_command(CLI::App& app) {
   cmd->add_option("--cg-max-iterations", opts->cg_max_iterations, "MPS: CG iteration cap (default: the scene's)")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--log", opts->log, "Per-step CSV log (default: <out>_steps.csv)");
+  cmd->add_option("--checkpoint-every", opts->checkpoint_every,
+                  "Write the solver state to <out>.ckpt.h5 every N steps and at the end (for --resume)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--resume", opts->resume,
+                  "Continue the trajectory RUN.h5 from its checkpoint RUN.ckpt.h5 (the other options as the run had "
+                  "them): frames and log rows after the checkpoint are simulated again");
   cmd->add_flag("--overwrite", opts->overwrite, "Replace an existing trajectory file");
   cmd->add_flag("--compress", opts->compress, "Compress the trajectory (shuffle + deflate)");
   cmd->add_flag("--timing", opts->timing, "Report the time per step of each stage");

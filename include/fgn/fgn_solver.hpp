@@ -15,6 +15,7 @@
 #include "fgn/nn/model.hpp"
 #include "fgn/particles.hpp"
 #include "fgn/scene.hpp"
+#include "fgn/solver_state.hpp"
 #include "fgn/timer.hpp"
 
 namespace fgn {
@@ -48,6 +49,9 @@ class FgnSolver {
   // state keeps the constants of its initial lattice).
   FgnSolver(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& model,
             const std::string& model_path, const LatticeConstants* lattice = nullptr);
+  // Continues a run from a saved state, as MpsSolver's constructor of the same signature.
+  FgnSolver(Context& ctx, const Scene& scene, const SolverState& state, const nn::FgnModel& model,
+            const std::string& model_path);
   ~FgnSolver();
   FgnSolver(const FgnSolver&) = delete;
   FgnSolver& operator=(const FgnSolver&) = delete;
@@ -59,6 +63,8 @@ class FgnSolver {
   std::int64_t steps_taken() const;
   double time() const;
   const FgnStepStats& last_stats() const;
+  // The state carried from step to step (copied to the host), to continue the run later.
+  SolverState state() const;
   const LatticeConstants& lattice() const;
   const Aabb& domain() const;
 

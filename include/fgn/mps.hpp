@@ -13,6 +13,7 @@
 #include "fgn/mps_constants.hpp"
 #include "fgn/particles.hpp"
 #include "fgn/scene.hpp"
+#include "fgn/solver_state.hpp"
 #include "fgn/span.hpp"
 #include "fgn/timer.hpp"
 
@@ -65,6 +66,10 @@ class MpsSolver {
   // `initial` must be ordered dummy, wall, fluid (build_particles does that). n0, n0_lap and λ are
   // taken from it.
   MpsSolver(Context& ctx, const Scene& scene, const HostParticles& initial);
+  // Continues a run from a saved state (state() of a solver of the same scene, e.g. from a
+  // checkpoint): its particles, step count, removed count, domain and lattice constants. On the
+  // same backend the steps that follow are bit for bit those the saved solver would have taken.
+  MpsSolver(Context& ctx, const Scene& scene, const SolverState& state);
   ~MpsSolver();
   MpsSolver(const MpsSolver&) = delete;
   MpsSolver& operator=(const MpsSolver&) = delete;
@@ -77,6 +82,8 @@ class MpsSolver {
   std::int64_t steps_taken() const;
   double time() const;
   const MpsStepStats& last_stats() const;
+  // The state carried from step to step (copied to the host), to continue the run later.
+  SolverState state() const;
   const LatticeConstants& lattice() const;
   const Aabb& domain() const;
   Context& context() const;

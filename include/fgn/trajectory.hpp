@@ -78,6 +78,15 @@ class TrajectoryWriter {
   // end in ".xdmf" (that is the sidecar's name).
   TrajectoryWriter(const std::string& path, const TrajectoryMetadata& metadata, const HostParticles& boundary,
                    const TrajectoryWriterOptions& options = {});
+  // Continues an existing trajectory (one this class wrote: finished, or left by a killed run) for a
+  // run resumed from a checkpoint at step `keep_through`: the frames after that step are dropped
+  // from the frame table (the frames that follow overwrite their rows) and write_frame() appends
+  // after the last frame kept. Compression and chunk size are the file's; of `options` only xdmf
+  // counts (the sidecar is rewritten for the frames kept). A file whose writer was killed inside a
+  // frame write is continued as well: HDF5's "open for writing" flags are cleared (as h5clear -s
+  // does), and a file HDF5 will not open for writing at all is rebuilt from the frames it holds.
+  static TrajectoryWriter reopen(const std::string& path, std::int64_t keep_through,
+                                 const TrajectoryWriterOptions& options = {});
   ~TrajectoryWriter();
   TrajectoryWriter(TrajectoryWriter&&) noexcept;
   TrajectoryWriter& operator=(TrajectoryWriter&&) noexcept;
@@ -99,6 +108,7 @@ class TrajectoryWriter {
   void close();
 
  private:
+  TrajectoryWriter() = default;
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
