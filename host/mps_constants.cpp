@@ -63,8 +63,9 @@ LatticeConstants compute_lattice_constants(const HostParticles& particles, float
   return c;
 }
 
-LatticeConstants initial_lattice_constants(const HostParticles& particles, float l0, float re_n_l0, float re_lap_l0) {
-  if (particles.counts().fluid > 0) return compute_lattice_constants(particles, l0, re_n_l0, re_lap_l0);
+namespace {
+// The constants at the centre of a perfect cubic lattice (a 9³ block: full support at 3.1 l0).
+LatticeConstants perfect_lattice_constants(float l0, float re_n_l0, float re_lap_l0) {
   HostParticles cube;
   for (int k = -4; k <= 4; ++k)
     for (int j = -4; j <= 4; ++j)
@@ -73,6 +74,23 @@ LatticeConstants initial_lattice_constants(const HostParticles& particles, float
                        (i == 0 && j == 0 && k == 0) ? ParticleKind::fluid : ParticleKind::wall);
   cube.sort_by_kind();
   return compute_lattice_constants(cube, l0, re_n_l0, re_lap_l0);
+}
+}  // namespace
+
+LatticeConstants initial_lattice_constants(const HostParticles& particles, float l0, float re_n_l0, float re_lap_l0) {
+  const LatticeConstants perfect = perfect_lattice_constants(l0, re_n_l0, re_lap_l0);
+  if (particles.counts().fluid == 0) return perfect;
+  LatticeConstants c = compute_lattice_constants(particles, l0, re_n_l0, re_lap_l0);
+  // No fluid particle with a support as full as the lattice's (a drop smaller than the kernel, a
+  // lone particle): its own sums would make the whole drop "interior" at a too low reference density,
+  // or divide by zero.
+  constexpr double tolerance = 1e-4;
+  if (c.n0 < perfect.n0 * (1 - tolerance) || c.n0_lap < perfect.n0_lap * (1 - tolerance)) {
+    const std::size_t ref = c.reference_particle;
+    c = perfect;
+    c.reference_particle = ref;
+  }
+  return c;
 }
 
 }  // namespace fgn

@@ -14,5 +14,6 @@ void add_render_command(CLI::App& app);
 void add_train_command(CLI::App& app);
 void add_eval_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
+void add_stress_command(CLI::App& app);
 
 }  // namespace fgn::cli

@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   fgn::cli::add_train_command(app);
   fgn::cli::add_eval_command(app);
   fgn::cli::add_bench_command(app);
+  fgn::cli::add_stress_command(app);
 
   try {
     app.parse(argc, argv);

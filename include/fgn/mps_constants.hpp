@@ -21,7 +21,8 @@ struct LatticeConstants {
 LatticeConstants compute_lattice_constants(const HostParticles& particles, float l0, float re_n_l0 = 2.1f,
                                            float re_lap_l0 = 3.1f);
 
-// The same, or, for a configuration without fluid, those of a perfect cubic lattice.
+// The same, or those of a perfect cubic lattice when no fluid particle has as full a support as the
+// lattice's (no fluid, or a fluid too small or too sparse for the kernel: a lone particle, a drop).
 LatticeConstants initial_lattice_constants(const HostParticles& particles, float l0, float re_n_l0 = 2.1f,
                                            float re_lap_l0 = 3.1f);
 

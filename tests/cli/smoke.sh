@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The command line as a user runs it, on the CPU, on a small scene: MPS run, labels, training of all
-# three nets, an FGN run with that model, every fgn eval, a picture, quick benchmark suites; then bad input, which must fail
+# three nets, an FGN run with that model, every fgn eval, a picture, quick benchmark suites and stress cases; then bad input, which must fail
 # with exit status 2 and a message naming the file and the key.
 #   tests/cli/smoke.sh FGN_BINARY WORK_DIR
 set -euo pipefail
@@ -45,6 +45,9 @@ ls pictures/*.png > /dev/null || fail "render wrote no picture"
 for f in bench/results.json bench/results.md; do [ -s "$f" ] || fail "bench did not write $f"; done
 grep -q '"breakdown"' bench/results.json && grep -q '"kernels"' bench/results.json || fail "bench results miss a suite"
 grep -q "## kernels" bench/results.md || fail "bench results.md has no kernels section"
+"$fgn" stress hard --quick --steps 5 --backend cpu -o stress --quiet
+grep -q "single_particle" stress/stress.md && [ -s stress/stress.json ] || fail "stress wrote no report"
+grep -q "| small_tank_single_particle | FGN | 2 | 5 |" stress/stress.md || fail "stress: a lone particle did not run its 5 steps"
 
 # Bad input: exit status 2 and the file and key named.
 expect_error() {  # expect_error PATTERN COMMAND...
@@ -66,6 +69,8 @@ expect_error "l0" "$fgn" simulate coarse.json --solver fgn --model model.h5 --ba
 head -c 1000 model.h5 > cut.h5
 expect_error "cut.h5" "$fgn" simulate tank.json --solver fgn --model cut.h5 --backend cpu -o bad.h5
 expect_error "model.h5" "$fgn" eval nets --model model.h5 --data model.h5 --backend cpu
+expect_error "pressure net only" "$fgn" train --net all --residual-weight 1 --data labels.h5 --backend cpu -o bad.h5 --quiet
 expect_error "nosuch" "$fgn" bench nosuch --quick -o bench
+expect_error "nosuch" "$fgn" stress nosuch --quick -o stress
 expect_error "missing.h5" "$fgn" bench breakdown --quick --model missing.h5 -o bench
 echo "smoke: all commands ran"

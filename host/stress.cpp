@@ -1,0 +1,247 @@
+// Stress rollouts, the time-step sweep and the hard cases (fgn/stress.hpp).
+#include "fgn/stress.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <sstream>
+
+#include "fgn/error.hpp"
+#include "fgn/evaluation.hpp"
+#include "fgn/fgn_solver.hpp"
+#include "fgn/mps.hpp"
+
+namespace fgn {
+
+bool StressRun::passed(const StressBounds& b) const { return verdict(b) == "pass"; }
+
+std::string StressRun::verdict(const StressBounds& b) const {
+  std::vector<std::string> why;
+  if (!stable) why.push_back("unstable");
+  if (max_outside > 0) why.push_back(std::to_string(max_outside) + " through a wall");
+  if (!count_conserved) why.push_back("particles lost");
+  if (energy_growth > b.energy_growth) why.push_back("energy grew");
+  if (max_interior_density_deviation > b.interior_density_deviation) why.push_back("density drifted");
+  if (why.empty()) return "pass";
+  std::string s = "FAIL:";
+  for (std::size_t k = 0; k < why.size(); ++k) s += (k ? ", " : " ") + why[k];
+  return s;
+}
+
+std::size_t fluid_outside_container(const Scene& scene, Span<const Vec3> x) {
+  if (!scene.container.present) return 0;
+  const float margin = 0.5f * scene.physics.l0;
+  const Aabb& in = scene.container.interior;
+  std::size_t n = 0;
+  for (const Vec3& p : x) {
+    const bool out = p.x < in.min.x - margin || p.x > in.max.x + margin || p.y < in.min.y - margin ||
+                     p.y > in.max.y + margin || p.z < in.min.z - margin ||
+                     (!scene.container.open_top && p.z > in.max.z + margin);
+    if (out) ++n;
+  }
+  return n;
+}
+
+double fluid_energy(const Vec3& gravity, Span<const Vec3> x, Span<const Vec3> u) {
+  double e = 0;
+  for (std::size_t i = 0; i < x.size(); ++i)
+    e += 0.5 * static_cast<double>(dot(u[i], u[i])) - static_cast<double>(dot(gravity, x[i]));
+  return e;
+}
+
+namespace {
+
+// The state measures of one check, from the solver's particles on the host.
+struct Observer {
+  const Scene& scene;
+  LatticeConstants lattice;
+  float floor_z = 0;
+  Vec3 g;
+
+  StressCheck check(const ParticleSet& ps, std::int64_t step, double time, std::size_t removed) const {
+    const HostParticles h = ps.to_host();
+    StressCheck c;
+    c.step = step;
+    c.time = time;
+    c.removed = removed;
+    const std::size_t first = h.counts().boundary();
+    c.fluid = h.size() - first;
+    std::vector<Vec3> x(h.position.begin() + static_cast<std::ptrdiff_t>(first), h.position.end());
+    std::vector<Vec3> u(h.velocity.begin() + static_cast<std::ptrdiff_t>(first), h.velocity.end());
+    const Span<const Vec3> xs(x.data(), x.size()), us(u.data(), u.size());
+    c.energy = fluid_energy(g, xs, us);
+    c.outside = fluid_outside_container(scene, xs);
+    for (const Vec3& v : u) c.max_speed = std::max(c.max_speed, static_cast<double>(norm(v)));
+    HostParticles boundary;
+    for (std::size_t i = 0; i < first; ++i) boundary.push_back(h.position[i], h.velocity[i], h.kind[i]);
+    c.interior_density_deviation =
+        field_metrics(scene, lattice, boundary, Span<const Vec3>(x.data(), x.size()), Span<const Vec3>(u.data(), u.size()))
+            .interior_density_deviation_mean;
+    return c;
+  }
+};
+
+template <class Solver>
+void roll(Solver& solver, const Observer& obs, std::int64_t steps, std::int64_t check_every, StressRun& run) {
+  const auto take = [&] {
+    const StressCheck c = obs.check(solver.particles(), solver.steps_taken(), solver.time(), solver.last_stats().removed);
+    run.checks.push_back(c);
+  };
+  take();
+  double seconds = 0;
+  for (std::int64_t s = 0; s < steps; ++s) {
+    const auto t0 = std::chrono::steady_clock::now();
+    try {
+      solver.step();
+    } catch (const SimulationError& e) {
+      run.stable = false;
+      run.failure = e.what();
+      break;
+    }
+    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    ++run.steps_done;
+    if ((s + 1) % check_every == 0 || s + 1 == steps) take();
+  }
+  run.seconds = seconds;
+}
+
+}  // namespace
+
+StressRun stress_rollout(Context& ctx, const Scene& scene, const StressSolver& solver, std::int64_t steps,
+                         std::int64_t check_every) {
+  FGN_EXPECTS(steps >= 0, "stress: the number of steps must not be negative (got ", steps, ")");
+  FGN_EXPECTS(check_every >= 1, "stress: the check interval must be at least 1 step (got ", check_every, ")");
+  const HostParticles initial = build_particles(scene);
+  StressRun run;
+  run.scene = scene.name;
+  run.solver = solver.type == SolverSettings::Type::fgn ? "FGN" : "MPS";
+  run.dt = scene.physics.dt;
+  run.steps_planned = steps;
+  run.fluid_initial = initial.counts().fluid;
+  Observer obs{scene, {}, 0.f, scene.physics.gravity};
+  Vec3 lo, hi;
+  initial.bounds(lo, hi);
+  obs.floor_z = scene.container.present ? scene.container.interior.min.z : lo.z;
+  if (solver.type == SolverSettings::Type::fgn) {
+    FGN_EXPECTS(solver.model != nullptr, "stress: an FGN run needs a model");
+    nn::check_model_for_scene(*solver.model, solver.model_path, scene);
+    FgnSolver s(ctx, scene, initial, *solver.model, solver.model_path);
+    s.set_guard(solver.guard);
+    obs.lattice = s.lattice();
+    roll(s, obs, steps, check_every, run);
+  } else {
+    MpsSolver s(ctx, scene, initial);
+    s.set_guard(solver.guard);
+    obs.lattice = s.lattice();
+    roll(s, obs, steps, check_every, run);
+  }
+  // Summaries over the checks.
+  const StressCheck& c0 = run.checks.front();
+  double mean_height = 0;
+  for (std::size_t i = initial.counts().boundary(); i < initial.size(); ++i)
+    mean_height += static_cast<double>(initial.position[i].z - obs.floor_z);
+  const double g = static_cast<double>(norm(scene.physics.gravity));
+  const double scale = std::max(1e-12, g * std::max(mean_height, 0.5 * initial.counts().fluid * scene.physics.l0));
+  for (const StressCheck& c : run.checks) {
+    run.max_outside = std::max(run.max_outside, c.outside);
+    run.max_speed = std::max(run.max_speed, c.max_speed);
+    run.max_interior_density_deviation = std::max(run.max_interior_density_deviation, c.interior_density_deviation);
+    if (c.fluid + c.removed != run.fluid_initial) run.count_conserved = false;
+    // Energy may only be compared while no particle has left (a removed particle takes its energy).
+    if (c.removed == 0) run.energy_growth = std::max(run.energy_growth, (c.energy - c0.energy) / scale);
+  }
+  run.fluid_final = run.checks.back().fluid;
+  run.removed = run.checks.back().removed;
+  return run;
+}
+
+std::vector<DtSweepRow> dt_sweep(Context& ctx, const Scene& scene, const StressSolver& solver,
+                                 const std::vector<double>& dts, double sim_time) {
+  std::vector<DtSweepRow> rows;
+  for (const double dt : dts) {
+    Scene s = scene;
+    s.physics.dt = static_cast<float>(dt);
+    const auto steps = static_cast<std::int64_t>(std::llround(sim_time / dt));
+    DtSweepRow r;
+    r.dt = dt;
+    r.run = stress_rollout(ctx, s, solver, steps, std::max<std::int64_t>(1, steps / 10));
+    rows.push_back(r);
+  }
+  return rows;
+}
+
+std::vector<HardCase> hard_cases(const Scene& base, bool quick) {
+  FGN_EXPECTS(base.container.present, "stress: the hard cases are built in a scene with a container (", base.name, ")");
+  const float l0 = base.physics.l0;
+  const Aabb in = base.container.interior;
+  const Vec3 size = in.max - in.min;
+  // A block of fluid: fractions of the container along each axis, snapped to the lattice faces.
+  const auto block = [&](float x0, float x1, float y0, float y1, float z0, float z1) {
+    const auto snap = [&](float lo, float f) { return lo + std::round(f / l0) * l0; };
+    FluidBlock b;
+    b.box = {{snap(in.min.x, x0 * size.x), snap(in.min.y, y0 * size.y), snap(in.min.z, z0 * size.z)},
+             {snap(in.min.x, x1 * size.x), snap(in.min.y, y1 * size.y), snap(in.min.z, z1 * size.z)}};
+    return b;
+  };
+  const float side = quick ? 0.25f : 0.4f;
+  std::vector<HardCase> out;
+  {
+    HardCase h{"impact_10ms", "a fluid block thrown at the side wall at 10 m/s", base};
+    h.scene.fluid = {block(0.3f, 0.3f + side, 0.f, 1.f, 0.f, side)};
+    VelocitySpec v;
+    v.value = {10.f, 0.f, 0.f};
+    h.scene.fluid[0].velocity = v;
+    out.push_back(h);
+  }
+  {
+    HardCase h{"thin_plate", "a dam collapse onto a plate one wall particle thick, no dummy layer", base};
+    h.scene.fluid = {block(0.f, side, 0.f, 1.f, 0.f, 2 * side > 1 ? 1.f : 2 * side)};
+    Obstacle o;
+    o.shape = Obstacle::Shape::box;
+    const float x = in.min.x + std::round(0.6f * size.x / l0) * l0;
+    o.box = {{x, in.min.y, in.min.z}, {x + l0, in.max.y, in.min.z + std::round(0.3f * size.z / l0) * l0}};
+    o.wall_layers = 1;
+    o.dummy_layers = 0;
+    h.scene.obstacles = {o};
+    out.push_back(h);
+  }
+  {
+    HardCase h{"no_fluid", "a container without fluid", base};
+    h.scene.fluid.clear();
+    out.push_back(h);
+  }
+  {
+    HardCase h{"single_particle", "one fluid particle falling into the container", base};
+    FluidBlock b = block(0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f);
+    b.box.max = b.box.min + Vec3{l0, l0, l0};
+    h.scene.fluid = {b};
+    out.push_back(h);
+  }
+  {
+    HardCase h{"leaving_the_domain", "fluid thrown up out of the open top: removed and counted", base};
+    h.scene.fluid = {block(0.3f, 0.3f + side, 0.f, 1.f, 0.f, side)};
+    VelocitySpec v;
+    v.value = {0.f, 0.f, 15.f};
+    h.scene.fluid[0].velocity = v;
+    h.scene.domain = Aabb{in.min - Vec3{4 * l0, 4 * l0, 4 * l0}, in.max + Vec3{4 * l0, 4 * l0, 4 * l0}};
+    out.push_back(h);
+  }
+  {
+    HardCase h{"gravity_100", "|g| = 100 m/s² (the edge of the advection net's training range)", base};
+    h.scene.fluid = {block(0.f, side, 0.f, 1.f, 0.f, side)};
+    h.scene.physics.gravity = {0.f, 0.f, -100.f};
+    out.push_back(h);
+  }
+  {
+    HardCase h{"gravity_200_viscosity_0.2", "|g| = 200 m/s² and ν = 0.2 m²/s, beyond the training range", base};
+    h.scene.fluid = {block(0.f, side, 0.f, 1.f, 0.f, side)};
+    h.scene.physics.gravity = {0.f, 0.f, -200.f};
+    h.scene.physics.viscosity = 0.2f;
+    out.push_back(h);
+  }
+  for (HardCase& h : out) h.scene.name = base.name + "_" + h.name;
+  return out;
+}
+
+}  // namespace fgn

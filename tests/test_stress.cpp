@@ -1,0 +1,110 @@
+// Stress rollouts (fgn/stress.hpp): the checks find what they look for, and the hard cases run to a
+// result (a pass or a stated failure), never to a crash.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "fgn/mps.hpp"
+#include "fgn/mps_constants.hpp"
+#include "fgn/stress.hpp"
+#include "test_util.hpp"
+
+namespace fgn {
+namespace {
+
+Scene tank(float fluid_top = 0.375f) {
+  Scene s;
+  s.name = "tank";
+  s.physics.l0 = 0.05f;
+  s.physics.dt = 0.002f;
+  s.container.present = true;
+  s.container.interior = {{0.025f, 0.025f, 0.025f}, {0.725f, 0.275f, 0.625f}};
+  FluidBlock b;
+  b.box = {{0.025f, 0.025f, 0.025f}, {0.275f, 0.275f, fluid_top}};
+  s.fluid = {b};
+  return s;
+}
+
+TEST(Stress, LoneParticleGetsTheLatticeConstantsAndFallsFreely) {
+  Scene s = tank();
+  s.fluid[0].box = {{0.375f, 0.125f, 0.325f}, {0.425f, 0.175f, 0.375f}};
+  const HostParticles p = build_particles(s);
+  ASSERT_EQ(p.counts().fluid, 1u);
+  const LatticeConstants c = initial_lattice_constants(p, s.physics.l0);
+  EXPECT_NEAR(c.n0, 14.418575, 1e-4);
+  EXPECT_NEAR(c.n0_lap, 54.321209, 1e-4);
+  Context ctx(Backend::cpu);
+  MpsSolver solver(ctx, s, p);
+  for (int k = 0; k < 30; ++k) solver.step();
+  // Far from every wall: nothing but gravity acts on it.
+  EXPECT_NEAR(solver.last_stats().max_speed, 30 * 0.002 * 9.8065, 1e-4);
+}
+
+TEST(Stress, DropSmallerThanTheKernelUsesTheLatticeConstants) {
+  Scene s = tank();
+  s.fluid[0].box = {{0.325f, 0.075f, 0.325f}, {0.425f, 0.175f, 0.425f}};  // 2 x 2 x 2, mid-air
+  const HostParticles p = build_particles(s);
+  ASSERT_EQ(p.counts().fluid, 8u);
+  const LatticeConstants c = initial_lattice_constants(p, s.physics.l0);
+  EXPECT_NEAR(c.n0, 14.418575, 1e-4);
+  // A block against the walls has particles with full support: its own constants.
+  const LatticeConstants full = initial_lattice_constants(build_particles(tank()), s.physics.l0);
+  EXPECT_NEAR(full.n0, 14.418575, 1e-4);
+}
+
+TEST(Stress, RolloutOfATankPassesWithConsistentChecks) {
+  Context ctx(Backend::cpu);
+  const StressRun r = stress_rollout(ctx, tank(), StressSolver{}, 40, 10);
+  EXPECT_TRUE(r.stable) << r.failure;
+  EXPECT_EQ(r.steps_done, 40);
+  ASSERT_EQ(r.checks.size(), 5u);  // steps 0, 10, 20, 30, 40
+  for (std::size_t k = 0; k < r.checks.size(); ++k) EXPECT_EQ(r.checks[k].step, static_cast<std::int64_t>(10 * k));
+  EXPECT_TRUE(r.count_conserved);
+  EXPECT_EQ(r.max_outside, 0u);
+  // A collapsing column loses potential energy: it turns into motion and is dissipated, never made.
+  EXPECT_LT(r.energy_growth, 0.01);
+  EXPECT_EQ(r.verdict(StressBounds{}), "pass");
+  EXPECT_GT(r.checks.back().max_speed, 0.1);
+}
+
+TEST(Stress, ParticlesBeyondAWallAndEnergyAreMeasured) {
+  Scene s = tank();
+  // Interior x in [0.025, 0.725]: within l0/2 of a face is inside, beyond is through the wall; the
+  // open top never counts, a closed one does.
+  const std::vector<Vec3> x = {{0.4f, 0.1f, 0.2f},  {0.74f, 0.1f, 0.2f}, {0.76f, 0.1f, 0.2f},
+                               {0.4f, -0.01f, 0.2f}, {0.4f, 0.1f, -0.01f}, {0.4f, 0.1f, 5.f}};
+  EXPECT_EQ(fluid_outside_container(s, Span<const Vec3>(x.data(), x.size())), 3u);
+  s.container.open_top = false;
+  EXPECT_EQ(fluid_outside_container(s, Span<const Vec3>(x.data(), x.size())), 4u);
+  s.container.present = false;
+  EXPECT_EQ(fluid_outside_container(s, Span<const Vec3>(x.data(), x.size())), 0u);
+  const std::vector<Vec3> p = {{0.f, 0.f, 2.f}, {1.f, 0.f, 0.f}}, u = {{0.f, 0.f, 0.f}, {3.f, 4.f, 0.f}};
+  EXPECT_DOUBLE_EQ(fluid_energy({0.f, 0.f, -10.f}, Span<const Vec3>(p.data(), 2), Span<const Vec3>(u.data(), 2)),
+                   20.0 + 12.5);
+}
+
+TEST(Stress, HardCasesEndInAResultNotACrash) {
+  Context ctx(Backend::cpu);
+  const auto cases = hard_cases(tank(), true);
+  ASSERT_GE(cases.size(), 6u);
+  for (const HardCase& h : cases) {
+    const StressRun r = stress_rollout(ctx, h.scene, StressSolver{}, 10, 5);
+    if (r.stable) {
+      EXPECT_EQ(r.steps_done, 10) << h.name;
+      for (const StressCheck& c : r.checks) EXPECT_TRUE(std::isfinite(c.energy)) << h.name;
+    } else {
+      EXPECT_FALSE(r.failure.empty()) << h.name;
+    }
+    if (h.name == "no_fluid") EXPECT_EQ(r.fluid_initial, 0u);
+    if (h.name == "single_particle") EXPECT_EQ(r.verdict(StressBounds{}), "pass") << r.failure;
+  }
+}
+
+TEST(Stress, RefusesBadArguments) {
+  Context ctx(Backend::cpu);
+  EXPECT_THROW(stress_rollout(ctx, tank(), StressSolver{}, 5, 0), Error);
+  EXPECT_THROW(stress_rollout(ctx, tank(), StressSolver{SolverSettings::Type::fgn, nullptr, "", false}, 5, 1), Error);
+}
+
+}  // namespace
+}  // namespace fgn
