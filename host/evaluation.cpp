@@ -155,36 +155,95 @@ FieldMetrics field_metrics(const Scene& scene, const LatticeConstants& lattice, 
   return m;
 }
 
-PressureResidual pressure_equation_residual(const Scene& scene, const LatticeConstants& lattice,
-                                            const HostParticles& particles, Span<const float> p) {
-  FGN_EXPECTS(particles.is_sorted_by_kind(), "pressure_equation_residual: particles must be ordered dummy, wall, fluid");
-  FGN_EXPECTS(p.size() == particles.size(), "pressure_equation_residual: ", p.size(), " pressures for ",
-              particles.size(), " particles");
+PressureEquation assemble_pressure_equation(const Scene& scene, const LatticeConstants& lattice,
+                                            const HostParticles& particles) {
+  FGN_EXPECTS(particles.is_sorted_by_kind(), "assemble_pressure_equation: particles must be ordered dummy, wall, fluid");
   const ParticleCounts counts = particles.counts();
-  const auto nd = static_cast<std::uint32_t>(counts.dummy);
-  const auto rows = static_cast<std::uint32_t>(particles.size() - nd);
-  PressureResidual res;
-  if (rows == 0) return res;
+  PressureEquation eq;
+  eq.first = static_cast<std::uint32_t>(counts.dummy);
+  const auto rows = static_cast<std::uint32_t>(particles.size() - eq.first);
+  if (rows == 0) return eq;
   const detail::mps::Coefficients c = detail::mps::make_coefficients(scene, lattice);
   Context ctx(Backend::cpu);
-  const NeighborList list = rows_of(ctx, particles, nd, c.re_lap);
-  const detail::mps::NeighborRows nbr{list.offsets().data(), list.indices().data()};
-  std::vector<float> n(particles.size(), 0.f), div(rows, 0.f), vals(std::max<std::size_t>(1, list.num_entries()));
-  std::vector<std::uint8_t> unknown(rows, 0);
-  std::vector<std::uint32_t> cols(vals.size()), row_len(rows);
-  std::vector<double> diag(rows), b(rows), x(rows);
+  const NeighborList list = rows_of(ctx, particles, eq.first, c.re_lap);
+  eq.offsets.assign(list.offsets().data(), list.offsets().data() + rows + 1);
+  const detail::mps::NeighborRows nbr{eq.offsets.data(), list.indices().data()};
+  std::vector<float> n(particles.size(), 0.f), div(rows, 0.f);
+  eq.vals.resize(std::max<std::size_t>(1, list.num_entries()));
+  eq.cols.resize(eq.vals.size());
+  eq.unknown.assign(rows, 0);
+  eq.row_len.resize(rows);
+  eq.diag.resize(rows);
+  eq.b.resize(rows);
   const Vec3* pos = particles.position.data();
-  detail::parallel_for_cpu(rows, detail::mps::DensityDivergenceOp{c, pos, particles.velocity.data(), nbr, nd, n.data(),
-                                                                  div.data(), unknown.data()});
+  detail::parallel_for_cpu(rows, detail::mps::DensityDivergenceOp{c, pos, particles.velocity.data(), nbr, eq.first,
+                                                                  n.data(), div.data(), eq.unknown.data()});
   detail::parallel_for_cpu(rows, detail::mps::AssembleOp{c, pos, particles.kind.data(), n.data(), div.data(),
-                                                         unknown.data(), nbr, nd, cols.data(), vals.data(),
-                                                         row_len.data(), diag.data(), b.data()});
-  for (std::uint32_t r = 0; r < rows; ++r) x[r] = unknown[r] ? static_cast<double>(p[nd + r]) : 0.0;
-  const detail::SparseRowsView a{rows, nbr.offsets, row_len.data(), cols.data(), vals.data(), diag.data()};
-  double rr = 0, bb = 0;
-  for (std::uint32_t r = 0; r < rows; ++r) {
+                                                         eq.unknown.data(), nbr, eq.first, eq.cols.data(),
+                                                         eq.vals.data(), eq.row_len.data(), eq.diag.data(),
+                                                         eq.b.data()});
+  return eq;
+}
+
+std::size_t PressureEquation::unknowns() const {
+  return static_cast<std::size_t>(std::count_if(unknown.begin(), unknown.end(), [](std::uint8_t u) { return u != 0; }));
+}
+
+double PressureEquation::rhs_norm() const {
+  double bb = 0;
+  for (std::size_t r = 0; r < rows(); ++r)
+    if (unknown[r]) bb += b[r] * b[r];
+  return std::sqrt(bb);
+}
+
+void PressureEquation::multiply(const double* x, double* y) const {
+  const detail::SparseRowsView a{static_cast<std::uint32_t>(rows()), offsets.data(), row_len.data(), cols.data(),
+                                 vals.data(), diag.data()};
+  for (std::uint32_t r = 0; r < a.rows; ++r) y[r] = unknown[r] ? detail::spmv_row(a, r, x) : 0.0;
+}
+
+void PressureEquation::multiply_transpose(const double* x, double* y) const {
+  std::fill(y, y + rows(), 0.0);
+  for (std::size_t r = 0; r < rows(); ++r) {
     if (!unknown[r]) continue;
-    const double e = detail::spmv_row(a, r, x.data()) - b[r];
+    y[r] += diag[r] * x[r];
+    for (std::uint32_t k = offsets[r]; k < offsets[r] + row_len[r]; ++k)
+      y[cols[k]] -= static_cast<double>(vals[k]) * x[r];
+  }
+}
+
+double PressureEquation::relative_residual_squared(const double* x, double* grad) const {
+  const double bb = rhs_norm() * rhs_norm();
+  std::vector<double> e(rows());
+  multiply(x, e.data());
+  double rr = 0;
+  for (std::size_t r = 0; r < rows(); ++r) {
+    if (!unknown[r]) continue;
+    e[r] -= b[r];
+    rr += e[r] * e[r];
+  }
+  if (grad) {
+    if (bb > 0) {
+      multiply_transpose(e.data(), grad);
+      for (std::size_t r = 0; r < rows(); ++r) grad[r] *= 2.0 / bb;
+    } else {
+      std::fill(grad, grad + rows(), 0.0);
+    }
+  }
+  return bb > 0 ? rr / bb : 0.0;
+}
+
+PressureResidual PressureEquation::residual(Span<const float> p) const {
+  FGN_EXPECTS(p.size() == first + rows(), "pressure residual: ", p.size(), " pressures for ", first + rows(),
+              " particles");
+  PressureResidual res;
+  std::vector<double> x(rows()), ax(rows());
+  for (std::size_t r = 0; r < rows(); ++r) x[r] = unknown[r] ? static_cast<double>(p[first + r]) : 0.0;
+  multiply(x.data(), ax.data());
+  double rr = 0, bb = 0;
+  for (std::size_t r = 0; r < rows(); ++r) {
+    if (!unknown[r]) continue;
+    const double e = ax[r] - b[r];
     rr += e * e;
     bb += b[r] * b[r];
     ++res.unknowns;
@@ -192,6 +251,14 @@ PressureResidual pressure_equation_residual(const Scene& scene, const LatticeCon
   res.residual = std::sqrt(rr);
   res.rhs = std::sqrt(bb);
   return res;
+}
+
+PressureResidual pressure_equation_residual(const Scene& scene, const LatticeConstants& lattice,
+                                            const HostParticles& particles, Span<const float> p) {
+  FGN_EXPECTS(particles.is_sorted_by_kind(), "pressure_equation_residual: particles must be ordered dummy, wall, fluid");
+  FGN_EXPECTS(p.size() == particles.size(), "pressure_equation_residual: ", p.size(), " pressures for ",
+              particles.size(), " particles");
+  return assemble_pressure_equation(scene, lattice, particles).residual(p);
 }
 
 }  // namespace fgn

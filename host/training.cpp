@@ -315,6 +315,10 @@ struct Trainer {
   Buffer<float> params, grad, m, v;
   Buffer<double> loss;
   ft::Standardizer in, outs;
+  double residual_weight = 0.0;  // TrainSettings::residual_weight (pressure net)
+  double residual = 0.0;         // ‖A p̂ − b‖²/‖b‖² of the last step (with a residual weight)
+  std::vector<float> host_out, host_dout;
+  std::vector<std::uint32_t> host_nodes;
 
   Trainer(Context& c, const TrainingData& d, nn::NetModel& n)
       : ctx(c), data(d), net(n), network(n.config, c.space()), builder(c, d, n.role, n.cutoff_l0), sample(c.space()),
@@ -338,6 +342,7 @@ struct Trainer {
     dout.resize(out.rows(), out.cols());
     nn::mse_loss<float>(ctx, out.view(), sample.target.view(), sample.masked ? sample.mask.data() : nullptr,
                         dout.view(), loss.data());
+    if (residual_weight > 0) residual = residual_term(k, f, learn);
     if (learn) {
       grad.fill_zero(ctx.stream());
       network.backward(ctx, params.data(), b, cache, dout.view(), grad.data());
@@ -347,6 +352,31 @@ struct Trainer {
     detail::copy_bytes(&l, MemorySpace::host, loss.data(), ctx.space(), sizeof(double), ctx.stream());
     ctx.synchronize();
     return l;
+  }
+
+  // The physics term of the pressure net's loss (add_pressure_residual_term) on frame f of scene k,
+  // for the outputs of the forward pass just run; with `learn` its gradient is added to dout. The
+  // equation is assembled on the host at the frame's state (x**, u**), as evaluate_network does; on
+  // the CUDA backend the outputs come to the host and the gradient goes back (a round trip per step).
+  double residual_term(std::size_t k, std::size_t f, bool learn) {
+    const TrainingData::Scene& scene = data.scenes[k];
+    const LabelFrame& fr = scene.frames[f];
+    const IntermediateStates st = intermediate_states(fr, scene.info.physics.dt);
+    const HostParticles all = with_fluid(scene.boundary, Span<const Vec3>(st.x_2star.data(), fr.fluid()),
+                                         Span<const Vec3>(st.v_2star.data(), fr.fluid()));
+    const PressureEquation eq = assemble_pressure_equation(scene_of(scene.info), scene.info.lattice, all);
+    ctx.synchronize();
+    host_out = out.buffer().to_host();
+    host_nodes = sample.graph.node_particle.to_host();
+    const std::size_t rows = sample.output_rows;
+    FGN_EXPECTS(host_out.size() >= rows && host_nodes.size() >= rows, "pressure residual term: ", rows,
+                " output rows, ", host_out.size(), " outputs, ", host_nodes.size(), " nodes");
+    if (learn) host_dout = dout.buffer().to_host();
+    const double r = add_pressure_residual_term(eq, Span<const std::uint32_t>(host_nodes.data(), rows),
+                                                Span<const float>(host_out.data(), rows), net.output_mean[0],
+                                                net.output_std[0], residual_weight, learn ? host_dout.data() : nullptr);
+    if (learn) dout.buffer().copy_from_host(host_dout.data(), host_dout.size(), ctx.stream());
+    return r;
   }
 };
 
@@ -376,10 +406,38 @@ void write_checkpoint(const std::string& path, const nn::NetModel& net, const Tr
 
 }  // namespace
 
+double add_pressure_residual_term(const PressureEquation& eq, Span<const std::uint32_t> node_particle,
+                                  Span<const float> out, float out_mean, float out_std, double alpha, float* dout) {
+  FGN_EXPECTS(node_particle.size() == out.size(), "pressure residual term: ", out.size(), " outputs for ",
+              node_particle.size(), " nodes");
+  const std::size_t rows = eq.rows();
+  // p̂ per solver row (0 on unknowns without a node), and the solver row of every node (-1: none).
+  std::vector<double> p(rows, 0.0), grad(dout ? rows : 0, 0.0);
+  std::vector<std::int64_t> row_of(out.size(), -1);
+  for (std::size_t k = 0; k < out.size(); ++k) {
+    const std::uint32_t i = node_particle[k];
+    if (i < eq.first || i - eq.first >= rows || !eq.unknown[i - eq.first]) continue;
+    const std::size_t r = i - eq.first;
+    p[r] = static_cast<double>(out[k]) * out_std + out_mean;
+    row_of[k] = static_cast<std::int64_t>(r);
+  }
+  const double value = eq.relative_residual_squared(p.data(), dout ? grad.data() : nullptr);
+  if (dout) {
+    for (std::size_t k = 0; k < out.size(); ++k)
+      if (row_of[k] >= 0) dout[k] += static_cast<float>(alpha * grad[static_cast<std::size_t>(row_of[k])] * out_std);
+  }
+  return value;
+}
+
 nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSettings& st,
                            const std::function<void(const EpochReport&)>& on_epoch) {
   FGN_EXPECTS(st.epochs >= 1, "training needs at least one epoch");
   FGN_EXPECTS(st.holdout >= 0 && st.holdout < 1, "the held-out fraction must be in [0, 1), got ", st.holdout);
+  FGN_EXPECTS(std::isfinite(st.residual_weight) && st.residual_weight >= 0,
+              "the residual weight must be a finite number ≥ 0, got ", st.residual_weight);
+  FGN_EXPECTS(st.residual_weight == 0 || st.role == NetRole::pressure,
+              "the residual weight (the pressure-equation term of the loss) applies to the pressure net only, not the ",
+              nn::to_string(st.role), " net");
   const float cutoff = st.cutoff_l0 > 0 ? st.cutoff_l0 : nn::default_cutoff(st.role);
   nn::NetworkConfig config = st.config;
   if (config.inputs == 0) config = nn::default_config(st.role);
@@ -414,6 +472,7 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
   }
 
   Trainer tr(ctx, data, net);
+  tr.residual_weight = st.residual_weight;
   if (!resume_m.empty()) {
     tr.m.copy_from_host(resume_m.data(), resume_m.size());
     tr.v.copy_from_host(resume_v.data(), resume_v.size());
@@ -422,7 +481,10 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
   record << "fgn train --net " << nn::to_string(st.role) << " (commit " << git_commit() << "): " << data.scenes.size()
          << " scenes, " << train_frames.size() << " training and " << held_frames.size() << " held-out frames, "
          << st.epochs << " epochs, Adam lr " << st.learning_rate << " x" << st.lr_gamma << " every "
-         << st.lr_step_epochs << " epochs, seed " << st.seed << ", cutoff " << cutoff << " l0;";
+         << st.lr_step_epochs << " epochs, seed " << st.seed << ", cutoff " << cutoff << " l0";
+  if (st.residual_weight > 0)
+    record << ", loss MSE + " << st.residual_weight << " |A p - b|^2/|b|^2 (pressure equation)";
+  record << ";";
   for (int epoch = start_epoch; epoch <= st.epochs; ++epoch) {
     const auto t0 = std::chrono::steady_clock::now();
     const double lr = st.learning_rate * std::pow(st.lr_gamma, (epoch - 1) / std::max(1, st.lr_step_epochs));
@@ -431,26 +493,35 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
     std::mt19937_64 rng(st.seed * 1000003ull + static_cast<std::uint64_t>(epoch));
     std::shuffle(order.begin(), order.end(), rng);
     if (st.max_frames > 0 && order.size() > st.max_frames) order.resize(st.max_frames);
-    double sum = 0;
+    double sum = 0, residual_sum = 0;
     const std::size_t per_epoch = order.size();
     const std::size_t total = per_epoch * static_cast<std::size_t>(st.epochs - start_epoch + 1);
     std::size_t done = per_epoch * static_cast<std::size_t>(epoch - start_epoch);
     for (std::size_t i : order) {
       sum += tr.step(train_frames[i].first, train_frames[i].second, true, static_cast<float>(lr), ++t);
+      residual_sum += tr.residual;
       if (st.on_step) st.on_step(++done, total);
     }
     const auto t1 = std::chrono::steady_clock::now();
-    double held = 0;
-    for (const auto& [k, f] : held_frames) held += tr.step(k, f, false, 0.f, t);
+    double held = 0, held_residual = 0;
+    for (const auto& [k, f] : held_frames) {
+      held += tr.step(k, f, false, 0.f, t);
+      held_residual += tr.residual;
+    }
     EpochReport rep;
     rep.epoch = epoch;
     rep.train_loss = sum / static_cast<double>(order.size());
     rep.holdout_loss = held_frames.empty() ? 0.0 : held / static_cast<double>(held_frames.size());
+    rep.train_residual = residual_sum / static_cast<double>(order.size());
+    rep.holdout_residual = held_frames.empty() ? 0.0 : held_residual / static_cast<double>(held_frames.size());
     rep.learning_rate = lr;
     rep.steps = order.size();
     rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     rep.ms_per_step = 1e3 * std::chrono::duration<double>(t1 - t0).count() / static_cast<double>(order.size());
-    record << " epoch " << epoch << ": train " << rep.train_loss << ", held out " << rep.holdout_loss << ";";
+    record << " epoch " << epoch << ": train " << rep.train_loss << ", held out " << rep.holdout_loss;
+    if (st.residual_weight > 0)
+      record << " (residual train " << rep.train_residual << ", held out " << rep.holdout_residual << ")";
+    record << ";";
     if (!st.checkpoint.empty()) write_checkpoint(st.checkpoint, net, tr, data.l0, data.dt, epoch, t);
     if (on_epoch) on_epoch(rep);
   }

@@ -24,7 +24,7 @@ struct TrainCommand {
   std::vector<std::string> data;
   std::string out, base, checkpoint, log, backend = "auto";
   int epochs = 10, lr_step = 3, layers = -1, latent = -1;
-  double lr = 1e-3, lr_gamma = 1.0 / 3.0, holdout = 0.1, cutoff = -1;
+  double lr = 1e-3, lr_gamma = 1.0 / 3.0, holdout = 0.1, cutoff = -1, residual_weight = 0;
   std::size_t max_frames = 0;
   std::uint64_t seed = 0;
   bool resume = false, overwrite = false, quiet = false;
@@ -34,6 +34,11 @@ int run_train(const TrainCommand& c) {
   const Backend backend = resolve_backend(c.backend);
   const std::vector<nn::NetRole> roles = nn::parse_net_roles(c.net);
   FGN_EXPECTS(!c.resume || roles.size() == 1, "--resume continues one network: give --net");
+  FGN_EXPECTS(std::isfinite(c.residual_weight) && c.residual_weight >= 0, "--residual-weight must be ≥ 0, got ",
+              c.residual_weight);
+  FGN_EXPECTS(c.residual_weight == 0 || (roles.size() == 1 && roles[0] == nn::NetRole::pressure),
+              "--residual-weight (the pressure-equation term of the loss) applies to the pressure net only: give --net "
+              "pressure (got --net ", c.net, ")");
   if (!c.overwrite) {
     std::ifstream exists(c.out);
     FGN_EXPECTS(!exists.good(), c.out, " exists (use --overwrite to replace it)");
@@ -51,7 +56,8 @@ int run_train(const TrainCommand& c) {
   OutputFile log;
   if (!c.log.empty()) {
     log = open_output(c.log, "the training log");
-    std::fprintf(log.get(), "net,epoch,train_loss,holdout_loss,learning_rate,seconds,ms_per_step,steps\n");
+    std::fprintf(log.get(), "net,epoch,train_loss,holdout_loss,learning_rate,seconds,ms_per_step,steps,train_residual,"
+                           "holdout_residual\n");
   }
   Context ctx(backend);
   if (!c.quiet)
@@ -71,6 +77,7 @@ int run_train(const TrainCommand& c) {
     st.holdout = c.holdout;
     st.max_frames = c.max_frames;
     st.seed = c.seed;
+    st.residual_weight = c.residual_weight;
     st.checkpoint = c.checkpoint.empty() ? c.out + "." + nn::to_string(role) + ".ckpt" : c.checkpoint;
     st.resume = c.resume;
     const char* name = nn::to_string(role);
@@ -81,12 +88,17 @@ int run_train(const TrainCommand& c) {
     };
     nn::NetModel net = train_network(ctx, data, st, [&](const EpochReport& r) {
       if (progress) progress->finish();
-      if (!c.quiet)
+      if (!c.quiet) {
         std::fprintf(stderr, "%-9s epoch %2d/%d  train %.4e  held out %.4e  lr %.2e  %.1f s (%.2f ms/step)\n", name,
                      r.epoch, st.epochs, r.train_loss, r.holdout_loss, r.learning_rate, r.seconds, r.ms_per_step);
+        if (st.residual_weight > 0)
+          std::fprintf(stderr, "%-9s   |Ap-b|^2/|b|^2: train %.4e  held out %.4e (rms tolerance %.2f %%)\n", "",
+                       r.train_residual, r.holdout_residual, 100.0 * std::sqrt(r.holdout_residual));
+      }
       if (log) {
-        std::fprintf(log.get(), "%s,%d,%.6e,%.6e,%.3e,%.3f,%.4f,%zu\n", name, r.epoch, r.train_loss, r.holdout_loss,
-                     r.learning_rate, r.seconds, r.ms_per_step, r.steps);
+        std::fprintf(log.get(), "%s,%d,%.6e,%.6e,%.3e,%.3f,%.4f,%zu,%.6e,%.6e\n", name, r.epoch, r.train_loss,
+                     r.holdout_loss, r.learning_rate, r.seconds, r.ms_per_step, r.steps, r.train_residual,
+                     r.holdout_residual);
         std::fflush(log.get());
       }
     });
@@ -120,6 +132,11 @@ void add_train_command(CLI::App& app) {
   cmd->add_option("--layers", c->layers, "Message-passing layers (default: the paper's)");
   cmd->add_option("--latent", c->latent, "Embedding width (default 64)");
   cmd->add_option("--cutoff", c->cutoff, "Graph radius in units of l0 (default: the net's)");
+  cmd->add_option("--residual-weight", c->residual_weight,
+                  "Pressure net: weight of ‖A p̂ − b‖²/‖b‖² (the MPS pressure equation) added to the MSE loss "
+                  "(0: MSE only)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_option("--backend", c->backend, "auto, cpu or cuda")->check(CLI::IsMember({"auto", "cpu", "cuda"}))->capture_default_str();
   cmd->add_option("--checkpoint", c->checkpoint, "Checkpoint file (default: <out>.<net>.ckpt)");
   cmd->add_flag("--resume", c->resume, "Continue from the checkpoint");

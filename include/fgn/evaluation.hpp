@@ -9,6 +9,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -43,9 +44,42 @@ struct PressureResidual {
   double relative() const { return rhs > 0 ? residual / rhs : 0.0; }
 };
 
-// The MPS pressure equation A p = b (DESIGN.md §3, the rows of detail::mps::AssembleOp) assembled at
-// the state (x**, u**) of `particles` (ordered dummy, wall, fluid) and the residual of the pressure
-// field `p` (one value per particle; dummy entries ignored) in it.
+// The MPS pressure equation A p = b of one state (DESIGN.md §3, the rows of detail::mps::AssembleOp),
+// in host memory over the solver rows: row r is particle first + r (every particle that is not dummy).
+// Only the rows that are pressure unknowns (unknown[r] != 0) take part: the equation is A_UU p_U = b_U
+// over the unknowns U; the other rows are the solver's identity rows (p = 0, the free surface) and are
+// left out of every product and norm below. Row r's off-diagonal entries are the row_len[r] entries
+// from offsets[r] (compressed rows with gaps, as the solver stores them): column cols[k] (always an
+// unknown) with A_{r,cols[k]} = −vals[k]; A_rr = diag[r]. A_UU is symmetric, bit for bit (both rows
+// evaluate A_ij = −c w(|x_i − x_j|) at the same distance); the products below do not rely on it.
+struct PressureEquation {
+  std::uint32_t first = 0;  // number of dummy particles: solver row r is particle first + r
+  std::vector<std::uint32_t> offsets, row_len, cols;
+  std::vector<float> vals;
+  std::vector<double> diag, b;
+  std::vector<std::uint8_t> unknown;
+
+  std::size_t rows() const { return diag.size(); }
+  std::size_t unknowns() const;
+  double rhs_norm() const;  // ‖b‖₂ over the unknowns
+  // y = A x on the unknown rows, y = 0 on the others; x per solver row, read on the unknowns only.
+  void multiply(const double* x, double* y) const;
+  // y = Aᵀ x with x read on the unknown rows (y is 0 off the unknowns).
+  void multiply_transpose(const double* x, double* y) const;
+  // R(x) = ‖A x − b‖² / ‖b‖² (x per solver row, read on the unknowns only; 0 when b = 0), and where
+  // `grad` is given (one per solver row) its gradient dR/dx = 2 Aᵀ(A x − b) / ‖b‖² (0 off the unknowns).
+  double relative_residual_squared(const double* x, double* grad = nullptr) const;
+  // The residual of a pressure field `p` (one value per particle; dummy and non-unknown entries ignored).
+  PressureResidual residual(Span<const float> p) const;
+};
+
+// Assembles the MPS pressure equation at the state (x**, u**) of `particles` (ordered dummy, wall,
+// fluid) with the solver's operators (number density, divergence, unknowns, AssembleOp), on the CPU.
+PressureEquation assemble_pressure_equation(const Scene& scene, const LatticeConstants& lattice,
+                                            const HostParticles& particles);
+
+// The residual of the pressure field `p` (one value per particle; dummy entries ignored) in the MPS
+// pressure equation assembled at the state of `particles`: assemble_pressure_equation(...).residual(p).
 PressureResidual pressure_equation_residual(const Scene& scene, const LatticeConstants& lattice,
                                             const HostParticles& particles, Span<const float> p);
 

@@ -1,6 +1,7 @@
 // Supervised training of the three networks on MPS labels (paper §4.1, DESIGN.md §4): each net on its
-// own, MSE on standardised targets (eq. 27), Adam with a step learning-rate schedule, a held-out
-// split evaluated every epoch, checkpoints a killed run resumes from, seeded shuffling.
+// own, MSE on standardised targets (eq. 27; the pressure net optionally adds its residual in the MPS
+// pressure equation, eq. 32), Adam with a step learning-rate schedule, a held-out split evaluated
+// every epoch, checkpoints a killed run resumes from, seeded shuffling.
 #pragma once
 
 #include <cstdint>
@@ -10,7 +11,9 @@
 
 #include "fgn/backend.hpp"
 #include "fgn/dataset.hpp"
+#include "fgn/evaluation.hpp"
 #include "fgn/nn/model.hpp"
+#include "fgn/span.hpp"
 
 namespace fgn {
 
@@ -26,6 +29,12 @@ struct TrainSettings {
   std::size_t max_frames = 0;     // training frames per epoch (0: all), a seeded random subset
   std::size_t stats_frames = 400; // frames the standardisation statistics are taken from
   std::uint64_t seed = 0;
+  // Pressure net only: weight α of the physics term of the loss, L = MSE + α ‖A p̂ − b‖²/‖b‖², with
+  // A p = b the frame's MPS pressure equation (eq. 32) at its state (x**, u**) over the pressure
+  // unknowns and p̂ the de-standardised prediction (unclamped; 0 on unknowns that are not nodes).
+  // The equation is assembled on the host every step; on the CUDA backend the outputs and the
+  // gradient make a round trip through host memory. 0: the standardised MSE alone.
+  double residual_weight = 0.0;
   std::string checkpoint;         // written after every epoch (empty: none)
   bool resume = false;            // continue from `checkpoint`
   bool quiet = false;
@@ -37,6 +46,9 @@ struct EpochReport {
   int epoch = 0;                  // 1-based
   double train_loss = 0.0;        // mean of the per-frame losses (standardised units)
   double holdout_loss = 0.0;
+  // With a residual weight: the mean of ‖A p̂ − b‖²/‖b‖² over the training and held-out frames
+  // (0 without one). The losses above stay the standardised MSE.
+  double train_residual = 0.0, holdout_residual = 0.0;
   double learning_rate = 0.0;
   double seconds = 0.0;
   double ms_per_step = 0.0;       // training step: sample build, forward, backward, Adam
@@ -66,6 +78,14 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
 // [first, last) of every scene given as fractions of its frame count.
 double evaluate_loss(Context& ctx, const TrainingData& data, const nn::NetModel& net, float l0, double first,
                      double last);
+
+// The physics term of the pressure net's loss on one frame (TrainSettings::residual_weight): from the
+// network's standardised outputs `out` (one per node), p̂ = out · out_std + out_mean scattered to the
+// particles node_particle[k] (0 on the other unknowns), returns R = ‖A p̂ − b‖²/‖b‖² in `eq` and adds
+// α dR/dout_k = α · 2 (Aᵀ(A p̂ − b))_k / ‖b‖² · out_std to dout[k] (nodes that are not unknowns get 0;
+// without `dout` only R is computed).
+double add_pressure_residual_term(const PressureEquation& eq, Span<const std::uint32_t> node_particle,
+                                  Span<const float> out, float out_mean, float out_std, double alpha, float* dout);
 
 // The errors of a network on one frame, in physical units (paper Table 2, DESIGN.md §6).
 struct NetFrameError {

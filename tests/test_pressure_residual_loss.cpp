@@ -1,0 +1,297 @@
+// The pressure-equation term of the pressure net's loss (TrainSettings::residual_weight): the
+// assembled equation is symmetric on its unknowns and its relative residual behaves as it must under
+// scaling, the gradient of ‖A p − b‖²/‖b‖² and of the training term against central finite
+// differences, and training with the term against training without it.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <random>
+#include <utility>
+
+#include "fgn/dataset.hpp"
+#include "fgn/error.hpp"
+#include "fgn/evaluation.hpp"
+#include "fgn/label_recorder.hpp"
+#include "fgn/mps.hpp"
+#include "fgn/scene.hpp"
+#include "fgn/training.hpp"
+#include "test_util.hpp"
+
+namespace fgn {
+namespace {
+
+std::string temp_path(const std::string& name) { return std::string(FGN_BINARY_DIR) + "/" + name; }
+
+// A column collapsing in a small tank, with a second block falling on it.
+const char* tank_scene = R"({
+  "physics": {"l0": 0.05, "dt": 0.002},
+  "container": {"min": [0.025, 0.025, 0.025], "max": [0.725, 0.275, 0.625]},
+  "fluid": [{"shape": "box", "min": [0.025, 0.025, 0.025], "max": [0.275, 0.275, 0.375]},
+            {"shape": "box", "min": [0.425, 0.025, 0.325], "max": [0.575, 0.175, 0.475]}],
+  "run": {"steps": 40}
+})";
+
+// The state (x**, u**) of an MPS step of the tank and the unclamped pressure solution, per particle.
+struct PressureFrame {
+  Scene scene;
+  LatticeConstants lattice;
+  HostParticles state;
+  std::vector<float> p;
+};
+
+const PressureFrame& tank_frame() {
+  static const PressureFrame frame = [] {
+    PressureFrame fr;
+    fr.scene = parse_scene(tank_scene, "tank scene");
+    fr.scene.solver.mps.cg_tolerance = 1e-7;
+    const HostParticles init = build_particles(fr.scene);
+    Context ctx(Backend::cpu);
+    MpsSolver solver(ctx, fr.scene, init);
+    struct Capture : MpsObserver {
+      PressureFrame* out;
+      std::size_t nd = 0;
+      void on_advection(std::int64_t, const ParticleSet&, Span<const Vec3>) override {}
+      void on_collision(std::int64_t, const ParticleSet&, Span<const Vec3>) override {}
+      void on_pressure(std::int64_t, const ParticleSet& ps, Span<const double> solution) override {
+        const auto x = ps.position.to_host(), v = ps.velocity.to_host();
+        const auto k = ps.kind.to_host();
+        out->state = HostParticles{};
+        for (std::size_t i = 0; i < x.size(); ++i) out->state.push_back(x[i], v[i], k[i]);
+        out->p.assign(nd, 0.f);
+        for (double s : solution) out->p.push_back(static_cast<float>(s));
+      }
+    } cap;
+    cap.out = &fr;
+    cap.nd = init.counts().dummy;
+    solver.set_observer(&cap);
+    for (int s = 0; s < 30; ++s) solver.step();
+    fr.lattice = solver.lattice();
+    return fr;
+  }();
+  return frame;
+}
+
+TEST(PressureEquation, IsSymmetricOnItsUnknownsAndScalesAsItMust) {
+  const PressureFrame& fr = tank_frame();
+  const PressureEquation eq = assemble_pressure_equation(fr.scene, fr.lattice, fr.state);
+  ASSERT_GT(eq.unknowns(), 100u);
+  // A_ij = A_ji, bit for bit: both rows evaluate w at the same distance.
+  std::map<std::pair<std::uint32_t, std::uint32_t>, float> entries;
+  for (std::uint32_t r = 0; r < eq.rows(); ++r)
+    for (std::uint32_t k = eq.offsets[r]; k < eq.offsets[r] + eq.row_len[r]; ++k) {
+      EXPECT_TRUE(eq.unknown[r] && eq.unknown[eq.cols[k]]);
+      entries[{r, eq.cols[k]}] = eq.vals[k];
+    }
+  ASSERT_GT(entries.size(), 10 * eq.unknowns());
+  for (const auto& [rc, v] : entries) {
+    const auto t = entries.find({rc.second, rc.first});
+    ASSERT_NE(t, entries.end()) << rc.first << ", " << rc.second;
+    EXPECT_EQ(t->second, v);
+  }
+  // The solution solves its equation; s p leaves ‖(s − 1) b + s (A p − b)‖, so its relative residual
+  // is |s − 1| up to s times the solution's own.
+  const double label = eq.residual({fr.p.data(), fr.p.size()}).relative();
+  EXPECT_LT(label, 1e-4);  // CG tolerance 1e-7, then the rounding of the solution to float
+  EXPECT_DOUBLE_EQ(pressure_equation_residual(fr.scene, fr.lattice, fr.state, {fr.p.data(), fr.p.size()}).relative(),
+                   label);
+  for (double s : {0.9, 0.99, 1.05, 2.0}) {
+    std::vector<float> scaled(fr.p.size());
+    for (std::size_t i = 0; i < scaled.size(); ++i) scaled[i] = static_cast<float>(s * fr.p[i]);
+    const double tol = eq.residual({scaled.data(), scaled.size()}).relative();
+    // (The scaled pressure is rounded to float again: one more label's worth of rounding.)
+    EXPECT_NEAR(tol, std::abs(s - 1), (s + 1) * label + 1e-6) << "s = " << s;
+  }
+}
+
+TEST(PressureEquation, GradientOfTheRelativeResidualMatchesFiniteDifferences) {
+  const PressureFrame& fr = tank_frame();
+  const PressureEquation eq = assemble_pressure_equation(fr.scene, fr.lattice, fr.state);
+  const std::size_t n = eq.rows();
+  // A pressure near the solution (1 % relative noise) and one far from it.
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  std::vector<double> label(n), grad(n);
+  for (std::size_t r = 0; r < n; ++r) label[r] = eq.unknown[r] ? fr.p[eq.first + r] : 0.0;
+  for (double sigma : {0.01, 0.5}) {
+    std::vector<double> x(n);
+    for (std::size_t r = 0; r < n; ++r) x[r] = label[r] * (1 + sigma * noise(rng)) + 10 * sigma * noise(rng);
+    const double value = eq.relative_residual_squared(x.data(), grad.data());
+    ASSERT_GT(value, 0.0);
+    double gmax = 0;
+    for (std::size_t r = 0; r < n; ++r) {
+      if (!eq.unknown[r]) {
+        EXPECT_EQ(grad[r], 0.0);
+      }
+      gmax = std::max(gmax, std::abs(grad[r]));
+    }
+    // R is quadratic: central differences are exact up to rounding.
+    for (std::size_t r = 0; r < n; r += std::max<std::size_t>(1, n / 60)) {
+      if (!eq.unknown[r]) continue;
+      const double h = 1.0;  // Pa (the pressures are hundreds to thousands of Pa)
+      std::vector<double> xp = x, xm = x;
+      xp[r] += h;
+      xm[r] -= h;
+      const double fd = (eq.relative_residual_squared(xp.data()) - eq.relative_residual_squared(xm.data())) / (2 * h);
+      EXPECT_NEAR(grad[r], fd, 1e-7 * gmax + 1e-9 * value) << "row " << r << ", sigma " << sigma;
+    }
+  }
+  // Values off the unknowns are not read.
+  std::vector<double> x = label;
+  const double base = eq.relative_residual_squared(x.data());
+  for (std::size_t r = 0; r < n; ++r)
+    if (!eq.unknown[r]) x[r] = 1e6;
+  EXPECT_EQ(eq.relative_residual_squared(x.data()), base);
+}
+
+TEST(PressureEquation, TrainingTermGradientMatchesFiniteDifferencesOfTheOutputs) {
+  // Network outputs (standardised, float) for the unknowns in a shuffled node order, plus a node on a
+  // free-surface particle (no gradient) and an unknown without a node (p̂ = 0).
+  const PressureFrame& fr = tank_frame();
+  const PressureEquation eq = assemble_pressure_equation(fr.scene, fr.lattice, fr.state);
+  const float mean = 800.f, sd = 600.f;
+  std::vector<std::uint32_t> nodes;
+  std::uint32_t surface = 0;
+  bool skipped = false;
+  for (std::uint32_t r = 0; r < eq.rows(); ++r) {
+    if (eq.unknown[r]) {
+      if (!skipped) skipped = true;  // the first unknown gets no node
+      else nodes.push_back(eq.first + r);
+    } else {
+      surface = eq.first + r;
+    }
+  }
+  nodes.push_back(surface);
+  std::mt19937 rng(7);
+  std::shuffle(nodes.begin(), nodes.end(), rng);
+  std::normal_distribution<float> noise(0.f, 0.02f);
+  std::vector<float> out(nodes.size());
+  for (std::size_t k = 0; k < nodes.size(); ++k) out[k] = (fr.p[nodes[k]] - mean) / sd + noise(rng);
+  const double alpha = 0.5;
+  std::vector<float> dout(nodes.size(), 0.f), added(nodes.size(), 0.25f);
+  const Span<const std::uint32_t> nv(nodes.data(), nodes.size());
+  const double value = add_pressure_residual_term(eq, nv, {out.data(), out.size()}, mean, sd, alpha, dout.data());
+  EXPECT_GT(value, 0.0);
+  const auto term = [&](const std::vector<float>& o) {
+    return add_pressure_residual_term(eq, nv, {o.data(), o.size()}, mean, sd, alpha, nullptr);
+  };
+  EXPECT_EQ(term(out), value);
+  // The term adds to the gradient already there (the MSE's).
+  add_pressure_residual_term(eq, nv, {out.data(), out.size()}, mean, sd, alpha, added.data());
+  for (std::size_t k = 0; k < nodes.size(); ++k) EXPECT_EQ(added[k], 0.25f + dout[k]);
+  double gmax = 0;
+  for (float d : dout) gmax = std::max(gmax, std::abs(static_cast<double>(d)));
+  ASSERT_GT(gmax, 0.0);
+  for (std::size_t k = 0; k < nodes.size(); ++k) {
+    if (nodes[k] == surface) {
+      EXPECT_EQ(dout[k], 0.f);
+      continue;
+    }
+    if (k % 7 != 0) continue;
+    std::vector<float> op = out, om = out;
+    op[k] += 0.01f;
+    om[k] -= 0.01f;
+    // The actual (float-rounded) step; R is quadratic, so the difference quotient is exact up to rounding.
+    const double step = static_cast<double>(op[k]) - static_cast<double>(om[k]);
+    const double fd = alpha * (term(op) - term(om)) / step;
+    EXPECT_NEAR(static_cast<double>(dout[k]), fd, 1e-5 * gmax) << "node " << k;
+  }
+}
+
+// MPS labels of the tank, every step for 40 steps.
+const std::string& tank_dataset() {
+  static const std::string path = [] {
+    const std::string p = temp_path("pressure_residual_dataset.h5");
+    const Scene scene = parse_scene(tank_scene, "tank scene");
+    const HostParticles initial = build_particles(scene);
+    Context ctx(Backend::cpu);
+    MpsSolver solver(ctx, scene, initial);
+    DatasetWriter writer(p, true);
+    writer.begin_scene(dataset_scene_info(scene, solver.lattice(), "train"), initial);
+    LabelRecorder rec(scene.solver.mps.surface_beta, solver.lattice().n0, 1,
+                      [&](const LabelFrame& f) { writer.write_frame(f); });
+    solver.set_observer(&rec);
+    for (int i = 0; i < 40; ++i) solver.step();
+    writer.end_scene();
+    writer.close();
+    return p;
+  }();
+  return path;
+}
+
+TrainSettings pressure_settings(int epochs) {
+  TrainSettings st;
+  st.role = nn::NetRole::pressure;
+  st.config = nn::default_config(st.role);
+  st.epochs = epochs;
+  st.learning_rate = 3e-3;
+  st.lr_step_epochs = 100;
+  st.holdout = 0.2;
+  st.seed = 5;
+  return st;
+}
+
+double mean_tolerance(Context& ctx, const TrainingData& data, const nn::NetModel& net, double first, double last) {
+  const auto errs = evaluate_network(ctx, data, net, data.l0, first, last);
+  double s = 0;
+  for (const auto& e : errs) s += e.tolerance;
+  return errs.empty() ? 0.0 : s / static_cast<double>(errs.size());
+}
+
+TEST(TrainingPressureResidual, ZeroWeightIsTheMseLossAndOtherNetsRefuseIt) {
+  const TrainingData data = load_training_data({tank_dataset()});
+  Context ctx(Backend::cpu);
+  TrainSettings st = pressure_settings(2);
+  std::vector<EpochReport> plain, zero, weighted;
+  const nn::NetModel a = train_network(ctx, data, st, [&](const EpochReport& r) { plain.push_back(r); });
+  st.residual_weight = 0.0;
+  const nn::NetModel b = train_network(ctx, data, st, [&](const EpochReport& r) { zero.push_back(r); });
+  EXPECT_EQ(a.parameters, b.parameters);
+  EXPECT_EQ(a.training, b.training);
+  ASSERT_EQ(plain.size(), zero.size());
+  for (std::size_t e = 0; e < plain.size(); ++e) {
+    EXPECT_EQ(plain[e].train_loss, zero[e].train_loss);
+    EXPECT_EQ(plain[e].holdout_loss, zero[e].holdout_loss);
+    EXPECT_EQ(zero[e].train_residual, 0.0);
+  }
+  // With a weight the parameters move differently; the reported losses stay the standardised MSE.
+  st.residual_weight = 1.0;
+  const nn::NetModel c = train_network(ctx, data, st, [&](const EpochReport& r) { weighted.push_back(r); });
+  EXPECT_NE(c.parameters, a.parameters);
+  EXPECT_NE(c.training.find("pressure equation"), std::string::npos) << c.training;
+  EXPECT_NEAR(evaluate_loss(ctx, data, c, data.l0, 0.8, 1.0), weighted.back().holdout_loss,
+              1e-6 * (1 + weighted.back().holdout_loss));
+  EXPECT_GT(weighted.back().train_residual, 0.0);
+  EXPECT_GT(weighted.back().holdout_residual, 0.0);
+  // Other nets have no pressure equation; a negative weight is no weight.
+  TrainSettings adv = st;
+  adv.role = nn::NetRole::advection;
+  adv.config = nn::default_config(adv.role);
+  EXPECT_THROW(train_network(ctx, data, adv, nullptr), Error);
+  st.residual_weight = -1.0;
+  EXPECT_THROW(train_network(ctx, data, st, nullptr), Error);
+}
+
+TEST(TrainingPressureResidual, LowersTheToleranceOfThePrediction) {
+  // The same training (6 epochs of 32 frames), with and without the term: the tolerance
+  // ‖A p̂ − b‖/‖b‖ of the prediction on the training and the held-out frames. Observed with α = 10:
+  // 0.255 → 0.213 on the training frames (× 0.84) and 0.443 → 0.417 held out (× 0.94); α = 1 and 100
+  // give about the same. A net of this reach cannot solve the equation, so the gain is modest.
+  const TrainingData data = load_training_data({tank_dataset()});
+  Context ctx(Backend::cpu);
+  TrainSettings st = pressure_settings(6);
+  const nn::NetModel mse = train_network(ctx, data, st, nullptr);
+  st.residual_weight = 10.0;
+  const nn::NetModel phys = train_network(ctx, data, st, nullptr);
+  const double train_mse = mean_tolerance(ctx, data, mse, 0.0, 0.8), train_phys = mean_tolerance(ctx, data, phys, 0.0, 0.8);
+  const double held_mse = mean_tolerance(ctx, data, mse, 0.8, 1.0), held_phys = mean_tolerance(ctx, data, phys, 0.8, 1.0);
+  std::printf("tolerance, training frames: MSE %.4f, MSE + residual %.4f; held out: %.4f, %.4f\n", train_mse,
+              train_phys, held_mse, held_phys);
+  EXPECT_LT(train_phys, 0.93 * train_mse);
+  EXPECT_LT(held_phys, 1.02 * held_mse);
+}
+
+}  // namespace
+}  // namespace fgn
