@@ -61,11 +61,12 @@ void fused_node_forward(Context& ctx, const NetworkConfig& config, const Network
   scratch.resize(std::max<std::size_t>(1, 2 * L * n));
   float* h0 = scratch.data();
   float* h1 = scratch.data() + L * n;
-  const dc::FusedMlp enc = fused_mlp(layout.encoder, params), dec = fused_mlp(layout.decoder, params);
+  // (Unused in a build without CUDA, where the calls below throw.)
+  [[maybe_unused]] const dc::FusedMlp enc = fused_mlp(layout.encoder, params), dec = fused_mlp(layout.decoder, params);
   FGN_CUDA_CALL(dc::fused_encoder(ctx, enc, b.features.data, n, h0));
   for (int l = 0; l < config.layers; ++l) {
-    const bool last = l + 1 == config.layers;
-    const dc::FusedMlp upd = fused_mlp(layout.update[static_cast<std::size_t>(l)], params);
+    [[maybe_unused]] const bool last = l + 1 == config.layers;
+    [[maybe_unused]] const dc::FusedMlp upd = fused_mlp(layout.update[static_cast<std::size_t>(l)], params);
     FGN_CUDA_CALL(dc::fused_layer(ctx, upd, last ? &dec : nullptr, config.residual, n, b.output_rows, g.offsets, g.src,
                                   b.edge_weight, h0, h1, out.data()));
     std::swap(h0, h1);
