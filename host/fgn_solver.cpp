@@ -241,13 +241,7 @@ FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const SolverState& state,
 }
 
 SolverState FgnSolver::state() const {
-  SolverState s;
-  copy_particles(impl_->ps, s);
-  s.step = impl_->steps;
-  s.removed = impl_->book.removed();
-  s.lattice = impl_->lattice;
-  s.domain = impl_->domain;
-  return s;
+  return solver_state_of(impl_->ps, impl_->steps, impl_->book.removed(), impl_->lattice, impl_->domain);
 }
 FgnSolver::~FgnSolver() = default;
 

@@ -33,11 +33,18 @@ ParticleSet particle_set_from(const SolverState& s, MemorySpace space) {
   return ps;
 }
 
-void copy_particles(const ParticleSet& ps, SolverState& s) {
+SolverState solver_state_of(const ParticleSet& ps, std::int64_t step, std::size_t removed,
+                            const LatticeConstants& lattice, const Aabb& domain) {
+  SolverState s;
   s.particles = ps.to_host();
   s.pressure = ps.pressure.to_host();
   s.number_density = ps.number_density.to_host();
   s.id = ps.id.to_host();
+  s.step = step;
+  s.removed = removed;
+  s.lattice = lattice;
+  s.domain = domain;
+  return s;
 }
 
 }  // namespace fgn

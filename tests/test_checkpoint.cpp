@@ -18,12 +18,13 @@
 #include "fgn/nn/model.hpp"
 #include "fgn/scene.hpp"
 #include "fgn/trajectory.hpp"
+#include "test_fgn_util.hpp"
 #include "test_util.hpp"
 
 namespace fgn {
 namespace {
 
-std::string temp_path(const std::string& name) { return std::string(FGN_BINARY_DIR) + "/" + name; }
+using test::temp_path;
 
 // A dam break with the CG warm start (the pressure is carried from step to step).
 const char* warm_dam_json = R"({
@@ -47,17 +48,6 @@ const char* fgn_json = R"({
   "fluid": [{"shape": "box", "min": [0.025, 0.025, 0.025], "max": [0.275, 0.275, 0.375]},
             {"shape": "box", "min": [0.425, 0.025, 0.325], "max": [0.575, 0.175, 0.475]}]
 })";
-
-nn::FgnModel untrained_model(float l0, std::uint64_t seed) {
-  nn::FgnModel m;
-  m.l0 = l0;
-  m.dt = 0.002f;
-  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure})
-    m.slot(r) = nn::new_net(r, nn::default_config(r), nn::default_cutoff(r), seed);
-  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure})
-    for (float& s : m.slot(r)->output_std) s = 1e-3f;
-  return m;
-}
 
 template <class T>
 bool same_bytes(const std::vector<T>& a, const std::vector<T>& b) {
@@ -131,7 +121,7 @@ TEST(Checkpoint, MpsResumedRunIsBitIdenticalWhileParticlesLeave) {
 
 TEST(Checkpoint, FgnResumedRunIsBitIdentical) {
   const Scene scene = parse_scene(fgn_json, "fgn scene");
-  const nn::FgnModel model = untrained_model(0.05f, 11);
+  const nn::FgnModel model = test::untrained_model(0.05f, 11);
   const HostParticles initial = build_particles(scene);
   Context ctx(Backend::cpu);
   FgnSolver whole(ctx, scene, initial, model, "test model");

@@ -15,12 +15,13 @@
 #include "fgn/nn/model.hpp"
 #include "fgn/scene.hpp"
 #include "fgn/training.hpp"
+#include "test_fgn_util.hpp"
 #include "test_util.hpp"
 
 namespace fgn {
 namespace {
 
-std::string temp_path(const std::string& name) { return std::string(FGN_BINARY_DIR) + "/" + name; }
+using test::temp_path;
 
 // A column collapsing in a small tank, with a second block falling on it (close pairs).
 const char* small_scene = R"({
@@ -31,41 +32,18 @@ const char* small_scene = R"({
   "run": {"steps": 40}
 })";
 
-nn::FgnModel untrained_model(float l0, std::uint64_t seed) {
-  nn::FgnModel m;
-  m.l0 = l0;
-  m.dt = 0.002f;
-  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure})
-    m.slot(r) = nn::new_net(r, nn::default_config(r), nn::default_cutoff(r), seed);
-  // Small outputs: the untrained nets stay a perturbation of the free fall.
-  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure})
-    for (float& s : m.slot(r)->output_std) s = 1e-3f;
-  return m;
-}
-
 // MPS labels of the small scene, every step for `steps` steps.
 const std::string& small_dataset() {
   static const std::string path = [] {
     const std::string p = temp_path("fgn_solver_small_dataset.h5");
-    const Scene scene = parse_scene(small_scene, "small scene");
-    const HostParticles initial = build_particles(scene);
-    Context ctx(Backend::cpu);
-    MpsSolver solver(ctx, scene, initial);
-    DatasetWriter writer(p, true);
-    writer.begin_scene(dataset_scene_info(scene, solver.lattice(), "train"), initial);
-    LabelRecorder rec(scene.solver.mps.surface_beta, solver.lattice().n0, 1,
-                      [&](const LabelFrame& f) { writer.write_frame(f); });
-    solver.set_observer(&rec);
-    for (int i = 0; i < 40; ++i) solver.step();
-    writer.end_scene();
-    writer.close();
+    test::write_mps_labels(p, parse_scene(small_scene, "small scene"), 40);
     return p;
   }();
   return path;
 }
 
 TEST(FgnModel, RoundTripsAndRefusesBadFiles) {
-  const nn::FgnModel m = untrained_model(0.05f, 3);
+  const nn::FgnModel m = test::untrained_model(0.05f, 3);
   const std::string path = temp_path("fgn_model_roundtrip.h5");
   nn::save_model(path, m, true);
   EXPECT_THROW(nn::save_model(path, m, false), Error);  // exists
@@ -174,7 +152,7 @@ std::vector<Vec3> rollout(Backend backend, const nn::FgnModel& model, int steps,
 }
 
 TEST(FgnSolver, RolloutFallsUnderGravityOnTheCpu) {
-  const nn::FgnModel m = untrained_model(0.05f, 11);
+  const nn::FgnModel m = test::untrained_model(0.05f, 11);
   const Scene scene = parse_scene(small_scene, "small scene");
   const HostParticles initial = build_particles(scene);
   const auto x = rollout(Backend::cpu, m, 30);
@@ -192,7 +170,7 @@ TEST(FgnSolver, RolloutFallsUnderGravityOnTheCpu) {
 
 TEST(FgnSolverCuda, StepsAgreeWithCpu) {
   FGN_REQUIRE_CUDA();
-  const nn::FgnModel m = untrained_model(0.05f, 11);
+  const nn::FgnModel m = test::untrained_model(0.05f, 11);
   for (int steps : {1, 10}) {
     const auto a = rollout(Backend::cpu, m, steps);
     for (bool fused : {false, true}) {
@@ -214,7 +192,7 @@ namespace {
 // A collision net with outputs of 10 m/s per pair throws the falling block apart: without the guard
 // the run stops with the state of before the bad step; with it, it goes on at solver.max_speed.
 TEST(FgnSolver, GuardSlowsRunawayParticlesInsteadOfStopping) {
-  nn::FgnModel m = untrained_model(0.05f, 11);
+  nn::FgnModel m = test::untrained_model(0.05f, 11);
   for (float& s : m.slot(nn::NetRole::collision)->output_std) s = 10.f;
   Scene scene = parse_scene(small_scene, "small scene");
   scene.solver.max_speed = 2.f;

@@ -18,12 +18,13 @@
 #include "fgn/mps.hpp"
 #include "fgn/scene.hpp"
 #include "fgn/training.hpp"
+#include "test_fgn_util.hpp"
 #include "test_util.hpp"
 
 namespace fgn {
 namespace {
 
-std::string temp_path(const std::string& name) { return std::string(FGN_BINARY_DIR) + "/" + name; }
+using test::temp_path;
 
 // A column collapsing in a small tank, with a second block falling on it.
 const char* tank_scene = R"({
@@ -204,18 +205,7 @@ TEST(PressureEquation, TrainingTermGradientMatchesFiniteDifferencesOfTheOutputs)
 const std::string& tank_dataset() {
   static const std::string path = [] {
     const std::string p = temp_path("pressure_residual_dataset.h5");
-    const Scene scene = parse_scene(tank_scene, "tank scene");
-    const HostParticles initial = build_particles(scene);
-    Context ctx(Backend::cpu);
-    MpsSolver solver(ctx, scene, initial);
-    DatasetWriter writer(p, true);
-    writer.begin_scene(dataset_scene_info(scene, solver.lattice(), "train"), initial);
-    LabelRecorder rec(scene.solver.mps.surface_beta, solver.lattice().n0, 1,
-                      [&](const LabelFrame& f) { writer.write_frame(f); });
-    solver.set_observer(&rec);
-    for (int i = 0; i < 40; ++i) solver.step();
-    writer.end_scene();
-    writer.close();
+    test::write_mps_labels(p, parse_scene(tank_scene, "tank scene"), 40);
     return p;
   }();
   return path;

@@ -473,7 +473,9 @@ SuiteResult run_accuracy(const Options& o, const std::vector<AccuracyCandidate>&
                               {"density_deviation_mean", ref_dd_mean},
                               {"divergence_mean", ref_div_mean},
                               {"per_time", ref_times}};
-  result.data["model"] = any_fgn && model ? nlohmann::json(model_path) : nlohmann::json(nullptr);
+  // The shipped model by its path in the repository, so the result names no machine's folders.
+  result.data["model"] = any_fgn && model ? nlohmann::json(o.model.empty() ? std::string("models/fgn_default.h5") : o.model)
+                                          : nlohmann::json(nullptr);
   nlohmann::json jrows = nlohmann::json::array();
   for (const Row& r : rows) {
     nlohmann::json per_time = nlohmann::json::array();

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "cli/commands.hpp"
+#include "cli/output_file.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/build_info.hpp"
 #include "fgn/error.hpp"
@@ -26,19 +27,6 @@ struct BenchOptions {
   std::size_t max_fluid = 0;
   std::uint64_t seed = 1;
 };
-
-// Writes `text` to `path` through a temporary file renamed into place, so a report is whole or absent.
-void write_file(const std::filesystem::path& path, const std::string& text) {
-  const std::filesystem::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    FGN_EXPECTS(static_cast<bool>(f), "cannot write ", tmp.string());
-    f << text;
-    f.flush();
-    FGN_EXPECTS(static_cast<bool>(f), "cannot write ", tmp.string(), " (disk full?)");
-  }
-  std::filesystem::rename(tmp, path);
-}
 
 void run(const BenchOptions& o) {
   const bool benchmark_build = std::string(build_type()) == "Release" || std::string(build_type()) == "RelWithDebInfo";
@@ -98,8 +86,8 @@ void run(const BenchOptions& o) {
     md += "## " + r.name + "\n\n";
     for (const auto& t : r.tables) md += t.markdown() + "\n";
     for (const auto& p : r.plots) md += "![" + r.name + "](" + p + ")\n\n";
-    write_file(std::filesystem::path(o.out) / "results.json", report.dump(2) + "\n");
-    write_file(std::filesystem::path(o.out) / "results.md", md);
+    write_text_atomically(std::filesystem::path(o.out) / "results.json", report.dump(2) + "\n");
+    write_text_atomically(std::filesystem::path(o.out) / "results.md", md);
     if (!o.quiet) {
       for (const auto& t : r.tables) std::cout << t.markdown() << "\n";
       std::cout.flush();

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.hpp"
+#include "cli/output_file.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/build_info.hpp"
 #include "fgn/error.hpp"
@@ -90,18 +91,6 @@ std::string table_row(const StressRun& r, const StressBounds& b) {
          num(r.steps_done ? 1e3 * r.seconds / static_cast<double>(r.steps_done) : 0.0) + " | " + result + " |\n";
 }
 
-void write_file(const std::filesystem::path& path, const std::string& text) {
-  const std::filesystem::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    FGN_EXPECTS(static_cast<bool>(f), "cannot write ", tmp.string());
-    f << text;
-    f.flush();
-    FGN_EXPECTS(static_cast<bool>(f), "cannot write ", tmp.string(), " (disk full?)");
-  }
-  std::filesystem::rename(tmp, path);
-}
-
 void run(const StressOptions& o) {
   for (const std::string& s : o.suites)
     FGN_EXPECTS(s == "all" || s == "long" || s == "dt" || s == "hard", "fgn stress: unknown suite '", s,
@@ -142,8 +131,8 @@ void run(const StressOptions& o) {
                    "no particle has been removed), bulk density deviation ≤ " + num(bounds.interior_density_deviation) +
                    " (mean |n/n0 − 1| over fluid with n ≥ β n0, every check)\n\n";
   const auto save = [&] {
-    write_file(std::filesystem::path(o.out) / "stress.json", report.dump(1) + "\n");
-    write_file(std::filesystem::path(o.out) / "stress.md", md);
+    write_text_atomically(std::filesystem::path(o.out) / "stress.json", report.dump(1) + "\n");
+    write_text_atomically(std::filesystem::path(o.out) / "stress.md", md);
   };
   const auto log = [&](const std::string& s) {
     if (!o.quiet) std::fprintf(stderr, "fgn stress: %s\n", s.c_str());

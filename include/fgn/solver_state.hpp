@@ -34,7 +34,8 @@ void check_solver_state(const SolverState& state, const std::string& origin);
 
 // The particle arrays of `state` in `space`.
 ParticleSet particle_set_from(const SolverState& state, MemorySpace space);
-// Copies the particle arrays of `ps` into `state` (synchronous).
-void copy_particles(const ParticleSet& ps, SolverState& state);
+// The state of a solver holding `ps` (copied to the host, synchronous) after `step` steps.
+SolverState solver_state_of(const ParticleSet& ps, std::int64_t step, std::size_t removed,
+                            const LatticeConstants& lattice, const Aabb& domain);
 
 }  // namespace fgn

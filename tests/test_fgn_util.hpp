@@ -1,0 +1,47 @@
+// Helpers shared by the FGN tests: a model of untrained nets and MPS labels of a small scene.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "fgn/context.hpp"
+#include "fgn/dataset.hpp"
+#include "fgn/label_recorder.hpp"
+#include "fgn/mps.hpp"
+#include "fgn/nn/model.hpp"
+#include "fgn/scene.hpp"
+
+namespace fgn::test {
+
+// A path in the test build folder.
+inline std::string temp_path(const std::string& name) { return std::string(FGN_BINARY_DIR) + "/" + name; }
+
+// The three nets with the paper's architecture and fresh weights (seeded), their outputs scaled down
+// so that the untrained nets stay a perturbation of free fall.
+inline nn::FgnModel untrained_model(float l0, std::uint64_t seed) {
+  nn::FgnModel m;
+  m.l0 = l0;
+  m.dt = 0.002f;
+  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure}) {
+    m.slot(r) = nn::new_net(r, nn::default_config(r), nn::default_cutoff(r), seed);
+    for (float& s : m.slot(r)->output_std) s = 1e-3f;
+  }
+  return m;
+}
+
+// Writes the MPS labels of `scene`, every step for `steps` steps, as one training scene of `path`.
+inline void write_mps_labels(const std::string& path, const Scene& scene, int steps) {
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cpu);
+  MpsSolver solver(ctx, scene, initial);
+  DatasetWriter writer(path, true);
+  writer.begin_scene(dataset_scene_info(scene, solver.lattice(), "train"), initial);
+  LabelRecorder rec(scene.solver.mps.surface_beta, solver.lattice().n0, 1,
+                    [&](const LabelFrame& f) { writer.write_frame(f); });
+  solver.set_observer(&rec);
+  for (int i = 0; i < steps; ++i) solver.step();
+  writer.end_scene();
+  writer.close();
+}
+
+}  // namespace fgn::test
