@@ -174,13 +174,26 @@ Image render_particles(const std::vector<Vec3>& fluid, const std::vector<float>&
     const double t = (values[i] - lo) / (hi - lo);
     sprites.push_back({depth, sx, sy, 0.62 * l0 / depth * view.focal, field_colour(t), true});
   }
-  if (o.show_walls)
+  if (o.show_walls && walls.size() > 0) {
+    // Walls near the faces of the boundary's bounds (the container) are faint discs, so that the
+    // fluid shows through them; walls further in (obstacles) are solid grey spheres.
+    Vec3 blo, bhi;
+    walls.bounds(blo, bhi);
+    const float shell = 4.5f * l0;
+    const auto near_faces = [&](Vec3 x) {
+      return x.x < blo.x + shell || x.y < blo.y + shell || x.z < blo.z + shell || x.x > bhi.x - shell ||
+             x.y > bhi.y - shell || x.z > bhi.z - shell;
+    };
     for (std::size_t i = 0; i < walls.size(); ++i) {
       if (walls.kind[i] != ParticleKind::wall) continue;
       double sx, sy, depth;
       if (!view.project(walls.position[i], sx, sy, depth)) continue;
-      sprites.push_back({depth, sx, sy, 0.5 * l0 / depth * view.focal, Rgba{120, 125, 135, 28}, false});
+      if (near_faces(walls.position[i]))
+        sprites.push_back({depth, sx, sy, 0.5 * l0 / depth * view.focal, Rgba{120, 125, 135, 28}, false});
+      else
+        sprites.push_back({depth, sx, sy, 0.6 * l0 / depth * view.focal, Rgba{175, 172, 165, 255}, true});
     }
+  }
   std::sort(sprites.begin(), sprites.end(), [](const Sprite& a, const Sprite& b) { return a.depth > b.depth; });
   for (const Sprite& s : sprites) {
     if (s.sphere) {
@@ -196,11 +209,14 @@ Image render_particles(const std::vector<Vec3>& fluid, const std::vector<float>&
   const int bar_w = o.width / 4, bar_h = 6 * scale, bx = o.width - bar_w - 24, by = o.height - bar_h - 16 - 10 * scale;
   for (int x = 0; x < bar_w; ++x)
     img.fill_rect(bx + x, by, bx + x + 1, by + bar_h, field_colour(static_cast<double>(x) / (bar_w - 1)));
+  // The field's name and unit above the bar, its range below the ends.
   char buf[96];
-  const char* unit = o.field == ColourField::speed ? "m/s" : o.field == ColourField::pressure ? "Pa" : "";
-  std::snprintf(buf, sizeof buf, "%s: %.3g", to_string(o.field), lo);
+  const char* unit = o.field == ColourField::speed ? " (m/s)" : o.field == ColourField::pressure ? " (Pa)" : "";
+  std::snprintf(buf, sizeof buf, "%s%s", to_string(o.field), unit);
+  img.draw_text(bx, by - 10 * scale, buf, Rgba{30, 30, 40, 255}, scale);
+  std::snprintf(buf, sizeof buf, "%.3g", lo);
   img.draw_text(bx, by + bar_h + 4, buf, Rgba{30, 30, 40, 255}, scale);
-  std::snprintf(buf, sizeof buf, "%.3g %s", hi, unit);
+  std::snprintf(buf, sizeof buf, "%.3g", hi);
   img.draw_text(bx + bar_w - text_size(buf, scale).width, by + bar_h + 4, buf, Rgba{30, 30, 40, 255}, scale);
   return img;
 }

@@ -236,18 +236,55 @@ Container read_container(const Node& n) {
   return c;
 }
 
+// "mesh" (a file name, resolved against the scene file's folder in parse_scene), "scale" (a number
+// or [x, y, z], each > 0), "rotate" ([x, y, z] degrees), "translate" ([x, y, z] m).
+MeshSpec read_mesh_spec(const Node& n) {
+  MeshSpec m;
+  m.file = read_string(n["mesh"]);
+  if (m.file.empty()) n["mesh"].fail_value("must name a mesh file");
+  if (n.has("scale")) {
+    const Node sc = n["scale"];
+    if (sc.value().is_number()) {
+      const double v = read_positive(sc);
+      m.transform.scale = {v, v, v};
+    } else {
+      const auto v = read_numbers(sc, 3);
+      if (!(v[0] > 0 && v[1] > 0 && v[2] > 0)) sc.fail_value("must be a positive number or [x, y, z] of positive numbers");
+      m.transform.scale = {v[0], v[1], v[2]};
+    }
+  }
+  if (n.has("rotate")) {
+    const auto v = read_numbers(n["rotate"], 3);
+    m.transform.rotate_deg = {v[0], v[1], v[2]};
+  }
+  if (n.has("translate")) {
+    const auto v = read_numbers(n["translate"], 3);
+    m.transform.translate = {v[0], v[1], v[2]};
+  }
+  return m;
+}
+
 FluidBlock read_fluid(const Node& n) {
   if (!n.value().is_object()) n.fail_value("expected an object");
   FluidBlock f;
-  if (n.has("shape")) f.shape = read_choice(n["shape"], {"box", "sphere"}) == 0 ? FluidBlock::Shape::box
-                                                                                : FluidBlock::Shape::sphere;
-  if (f.shape == FluidBlock::Shape::box) {
-    n.expect_object({"shape", "min", "max", "velocity", "cut_obstacles"});
-    f.box = read_box(n);
-  } else {
-    n.expect_object({"shape", "center", "radius", "velocity", "cut_obstacles"});
-    f.center = read_vec3(n["center"]);
-    f.radius = read_positive(n["radius"]);
+  if (n.has("shape")) {
+    const std::size_t s = read_choice(n["shape"], {"box", "sphere", "mesh"});
+    f.shape = s == 0 ? FluidBlock::Shape::box : s == 1 ? FluidBlock::Shape::sphere : FluidBlock::Shape::mesh;
+  }
+  switch (f.shape) {
+    case FluidBlock::Shape::box:
+      n.expect_object({"shape", "min", "max", "velocity", "cut_obstacles"});
+      f.box = read_box(n);
+      break;
+    case FluidBlock::Shape::sphere:
+      n.expect_object({"shape", "center", "radius", "velocity", "cut_obstacles"});
+      f.center = read_vec3(n["center"]);
+      f.radius = read_positive(n["radius"]);
+      break;
+    case FluidBlock::Shape::mesh:
+      n.expect_object({"shape", "mesh", "scale", "rotate", "translate", "velocity", "cut_obstacles"});
+      f.mesh = read_mesh_spec(n);
+      break;
   }
   if (n.has("velocity")) f.velocity = read_velocity(n["velocity"]);
   if (n.has("cut_obstacles")) f.cut_obstacles = read_bool(n["cut_obstacles"]);
@@ -258,8 +295,11 @@ Obstacle read_obstacle(const Node& n) {
   if (!n.value().is_object()) n.fail_value("expected an object");
   Obstacle o;
   if (n.has("shape")) {
-    const std::size_t s = read_choice(n["shape"], {"box", "cylinder", "sphere"});
-    o.shape = s == 0 ? Obstacle::Shape::box : s == 1 ? Obstacle::Shape::cylinder : Obstacle::Shape::sphere;
+    const std::size_t s = read_choice(n["shape"], {"box", "cylinder", "sphere", "mesh"});
+    o.shape = s == 0   ? Obstacle::Shape::box
+              : s == 1 ? Obstacle::Shape::cylinder
+              : s == 2 ? Obstacle::Shape::sphere
+                       : Obstacle::Shape::mesh;
   }
   switch (o.shape) {
     case Obstacle::Shape::box:
@@ -281,6 +321,11 @@ Obstacle read_obstacle(const Node& n) {
       n.expect_object({"shape", "center", "radius", "wall_layers", "dummy_layers"});
       o.center = read_vec3(n["center"]);
       o.radius = read_positive(n["radius"]);
+      break;
+    case Obstacle::Shape::mesh:
+      n.expect_object({"shape", "mesh", "scale", "rotate", "translate", "side", "wall_layers", "dummy_layers"});
+      o.mesh = read_mesh_spec(n);
+      if (n.has("side")) o.outside = read_choice(n["side"], {"inside", "outside"}) == 1;
       break;
   }
   if (n.has("wall_layers")) o.wall_layers = read_layers(n["wall_layers"], 1);
@@ -431,6 +476,17 @@ Scene parse_scene(const std::string& json_text, const std::string& origin) {
     root["domain"].expect_object({"min", "max"});
     s.domain = read_box(root["domain"]);
   }
+  // Mesh files are relative to the scene file's folder, like particles_file, and must exist.
+  const auto resolve_mesh = [&](MeshSpec& m, const Node& n) {
+    const std::filesystem::path p(m.file);
+    m.file = (p.is_absolute() ? p : (std::filesystem::path(origin).parent_path() / p).lexically_normal()).string();
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(m.file, ec)) n["mesh"].fail_value("no such mesh file (" + m.file + ")");
+  };
+  for (std::size_t i = 0; i < s.fluid.size(); ++i)
+    if (s.fluid[i].shape == FluidBlock::Shape::mesh) resolve_mesh(s.fluid[i].mesh, root["fluid"].element(i));
+  for (std::size_t j = 0; j < s.obstacles.size(); ++j)
+    if (s.obstacles[j].shape == Obstacle::Shape::mesh) resolve_mesh(s.obstacles[j].mesh, root["obstacles"].element(j));
   if (root.has("particles_file")) {
     const Node n = root["particles_file"];
     const std::string file = read_string(n);

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <random>
 #include <string>
@@ -13,6 +14,7 @@
 
 #include "fgn/context.hpp"
 #include "fgn/error.hpp"
+#include "fgn/mesh.hpp"
 #include "fgn/neighbor_search.hpp"
 #include "fgn/scene.hpp"
 
@@ -109,6 +111,7 @@ class SceneBuilder {
   }
 
   HostParticles build() {
+    obstacle_mesh_.resize(scene_.obstacles.size());
     if (scene_.container.present) add_container();
     for (std::size_t j = 0; j < scene_.obstacles.size(); ++j) add_obstacle(static_cast<int>(j));
     resolve_boundary_overlaps();
@@ -173,6 +176,43 @@ class SceneBuilder {
     if (points > max_shape_points)
       fail(where, detail::concat("would hold about ", points, " lattice points (l0 = ", l0_,
                                  " m), more than this program accepts (2^31); is l0 right?"));
+  }
+
+  // Every lattice index whose point could lie within `grow` of the mesh's bounds.
+  LatticeBox mesh_box(const MeshVolume& v, double grow, const std::string& where) const {
+    LatticeBox b;
+    for (int a = 0; a < 3; ++a) {
+      b.axis[a].first = static_cast<std::int64_t>(std::floor(steps(v.lower()[a] - grow, a, where)));
+      b.axis[a].last = static_cast<std::int64_t>(std::ceil(steps(v.upper()[a] + grow, a, where)));
+    }
+    return b;
+  }
+
+  // The mesh of `where`, placed and checked to be closed, ready for queries up to `reach`.
+  std::unique_ptr<MeshVolume> placed_mesh(const MeshSpec& m, const std::string& where, double reach) const {
+    try {
+      TriangleMesh mesh = transformed(load_mesh(m.file), m.transform);
+      check_closed_mesh(mesh, m.file);
+      return std::make_unique<MeshVolume>(std::move(mesh), reach);
+    } catch (const Error& e) {
+      fail(where + ".mesh", e.what());
+    }
+  }
+
+  // Calls f(index, inside) for every point of b, z-major, then y, x fastest; one crossing query per
+  // row of x, so that the inside test of a point costs no more than a step along its row.
+  template <class F>
+  void for_each_point_of_mesh_box(const MeshVolume& v, const LatticeBox& b, F&& f) const {
+    for (std::int64_t k = b.axis[2].first; k <= b.axis[2].last; ++k)
+      for (std::int64_t j = b.axis[1].first; j <= b.axis[1].last; ++j) {
+        const std::vector<double> xs = v.crossings(coordinate(j, 1), coordinate(k, 2));
+        std::size_t below = 0;  // crossings at x <= the point's
+        for (std::int64_t i = b.axis[0].first; i <= b.axis[0].last; ++i) {
+          const double x = coordinate(i, 0);
+          while (below < xs.size() && xs[below] <= x) ++below;
+          f(Index3{i, j, k}, (xs.size() - below) % 2 == 1);
+        }
+      }
   }
 
   // "Closer than ½ l0" for overlaps, less the lattice tolerance, so a point at exactly ½ l0 (a fluid
@@ -244,6 +284,21 @@ class SceneBuilder {
         break;
       }
       case Obstacle::Shape::cylinder: add_cylinder(o, j); break;
+      case Obstacle::Shape::mesh: {
+        // Lattice points on the solid side of the surface, layered by their distance to it.
+        obstacle_mesh_[static_cast<std::size_t>(j)] = placed_mesh(o.mesh, where, (layers + 1) * l0_);
+        const MeshVolume& v = *obstacle_mesh_[static_cast<std::size_t>(j)];
+        const LatticeBox b = mesh_box(v, o.outside ? (layers + 1) * l0_ : 0.0, where);
+        check_budget(b.count(), where);
+        for_each_point_of_mesh_box(v, b, [&](const Index3& n, bool inside) {
+          if (inside == o.outside) return;
+          const double d = v.distance(exact(n));
+          if (!std::isfinite(d)) return;
+          const int layer = layer_of_depth(d, l0_);
+          if (layer <= layers) add_lattice_point(n, layer, o.wall_layers, j);
+        });
+        break;
+      }
     }
     if (boundary_.size() == before) fail(where, "holds no lattice points (smaller than l0?)");
   }
@@ -348,6 +403,7 @@ class SceneBuilder {
         const double dx = p[0] - o.center.x, dy = p[1] - o.center.y;
         return extent.axis[2].contains(n.k) && dx * dx + dy * dy < static_cast<double>(o.radius) * o.radius;
       }
+      case Obstacle::Shape::mesh: return obstacle_mesh_[j]->contains(p) != o.outside;
     }
     return false;
   }
@@ -361,12 +417,19 @@ class SceneBuilder {
         pts.reserve(static_cast<std::size_t>(b.count()));
         for_each_point_outside(b, LatticeBox{}, [&](const Index3& n) { pts.push_back(n); });
       }
-    } else {
+    } else if (f.shape == FluidBlock::Shape::sphere) {
       const std::array<double, 3> c{f.center.x, f.center.y, f.center.z};
       const LatticeBox b = bounding_box(c, f.radius, where);
       check_budget(b.count(), where);
       for_each_point_outside(b, LatticeBox{}, [&](const Index3& n) {
         if (distance(exact(n), c) < f.radius) pts.push_back(n);
+      });
+    } else {
+      const std::unique_ptr<MeshVolume> v = placed_mesh(f.mesh, where, l0_);
+      const LatticeBox b = mesh_box(*v, 0.0, where);
+      check_budget(b.count(), where);
+      for_each_point_of_mesh_box(*v, b, [&](const Index3& n, bool inside) {
+        if (inside) pts.push_back(n);
       });
     }
     if (pts.empty()) fail(where, "holds no lattice points (smaller than l0?)");
@@ -488,6 +551,7 @@ class SceneBuilder {
   std::array<double, 3> lattice_origin_;
   std::vector<BoundaryPoint> boundary_;
   std::vector<LatticeBox> obstacle_extent_;
+  std::vector<std::unique_ptr<MeshVolume>> obstacle_mesh_;  // mesh obstacles (null for the others)
   std::vector<Vec3> boundary_x_;
   Context ctx_{Backend::cpu};
   CellGrid grid_{MemorySpace::host};

@@ -6,34 +6,14 @@
 #include <limits>
 #include <sstream>
 
-#include "fgn/context.hpp"
 #include "fgn/error.hpp"
-#include "fgn/neighbor_search.hpp"
+#include "fgn/export.hpp"
 
 namespace fgn {
 
 namespace {
 
 constexpr double nan = std::numeric_limits<double>::quiet_NaN();
-
-// Number of fluid neighbours within `radius` of each particle.
-std::vector<std::uint32_t> neighbour_counts(const std::vector<Vec3>& x, float radius) {
-  if (x.empty()) return {};
-  Vec3 lo = x[0], hi = x[0];
-  for (const Vec3& p : x) {
-    lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)};
-    hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
-  }
-  Context ctx(Backend::cpu);
-  CellGrid grid(MemorySpace::host, make_grid(lo, hi, radius, 4 * x.size() + 1024));
-  const Span<const Vec3> pts(x.data(), x.size());
-  grid.bin_async(ctx, pts, 0);
-  NeighborList list(MemorySpace::host);
-  find_neighbors(ctx, {pts, 0}, radius, {&grid}, list);
-  std::vector<std::uint32_t> counts(x.size());
-  for (std::size_t i = 0; i < x.size(); ++i) counts[i] = list.offsets()[i + 1] - list.offsets()[i];
-  return counts;
-}
 
 // Linear interpolation of y(t) at t; NaN outside the sampled range.
 double interpolate(const std::vector<double>& t, const std::vector<double>& y, double at) {

@@ -95,8 +95,12 @@ TEST(Stress, HardCasesEndInAResultNotACrash) {
     } else {
       EXPECT_FALSE(r.failure.empty()) << h.name;
     }
-    if (h.name == "no_fluid") EXPECT_EQ(r.fluid_initial, 0u);
-    if (h.name == "single_particle") EXPECT_EQ(r.verdict(StressBounds{}), "pass") << r.failure;
+    if (h.name == "no_fluid") {
+      EXPECT_EQ(r.fluid_initial, 0u);
+    }
+    if (h.name == "single_particle") {
+      EXPECT_EQ(r.verdict(StressBounds{}), "pass") << r.failure;
+    }
   }
 }
 

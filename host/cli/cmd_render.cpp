@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "cli/commands.hpp"
+#include "cli/frame_selection.hpp"
 #include "fgn/error.hpp"
 #include "fgn/render.hpp"
 #include "fgn/trajectory.hpp"
@@ -23,29 +24,9 @@ struct RenderCommand {
   bool no_walls = false;
 };
 
-std::string stem_of(const std::string& path) {
-  const std::size_t slash = path.find_last_of('/');
-  std::string s = slash == std::string::npos ? path : path.substr(slash + 1);
-  const std::size_t dot = s.rfind('.');
-  return dot == std::string::npos ? s : s.substr(0, dot);
-}
-
 void run_render(const RenderCommand& c) {
   const TrajectoryReader run(c.run);
-  const std::size_t nf = run.num_frames();
-  FGN_EXPECTS(nf > 0, c.run, ": the trajectory has no frames");
-  std::vector<std::size_t> frames;
-  if (!c.frames.empty()) {
-    for (long long f : c.frames) {
-      const long long k = f < 0 ? static_cast<long long>(nf) + f : f;  // -1 = the last frame
-      FGN_EXPECTS(k >= 0 && k < static_cast<long long>(nf), c.run, ": no frame ", f, " (", nf, " frames)");
-      frames.push_back(static_cast<std::size_t>(k));
-    }
-  } else if (c.every > 0) {
-    for (std::size_t k = 0; k < nf; k += static_cast<std::size_t>(c.every)) frames.push_back(k);
-  } else {
-    frames.push_back(nf - 1);
-  }
+  const std::vector<std::size_t> frames = select_frames(c.run, run.num_frames(), c.frames, c.every, false);
   RenderOptions o;
   o.width = c.width;
   o.height = c.height;
@@ -65,7 +46,7 @@ void run_render(const RenderCommand& c) {
   }
   const HostParticles boundary = run.boundary();
   const float l0 = static_cast<float>(run.metadata().l0);
-  const std::string prefix = c.prefix.empty() ? stem_of(c.run) : c.prefix;
+  const std::string prefix = c.prefix.empty() ? std::filesystem::path(c.run).stem().string() : c.prefix;
   std::error_code ec;
   std::filesystem::create_directories(c.out_dir, ec);
   FGN_EXPECTS(!ec, "--out ", c.out_dir, ": cannot create the folder (", ec.message(), ")");

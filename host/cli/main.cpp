@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   fgn::cli::add_generate_command(app);
   fgn::cli::add_validate_command(app);
   fgn::cli::add_render_command(app);
+  fgn::cli::add_export_command(app);
   fgn::cli::add_train_command(app);
   fgn::cli::add_eval_command(app);
   fgn::cli::add_bench_command(app);

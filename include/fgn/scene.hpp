@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "fgn/mesh.hpp"
 #include "fgn/particles.hpp"
 #include "fgn/vec3.hpp"
 
@@ -45,23 +46,34 @@ struct VelocitySpec {
   std::uint64_t seed = 0;
 };
 
+// A closed triangle mesh placed in the scene (docs/scene_format.md, "Meshes").
+struct MeshSpec {
+  std::string file;         // usable from the working directory (resolved against the scene file's folder)
+  MeshTransform transform;  // scale, rotate, translate
+};
+
 struct FluidBlock {
-  enum class Shape { box, sphere } shape = Shape::box;
+  enum class Shape { box, sphere, mesh } shape = Shape::box;
   Aabb box{};                 // box: physical faces
   Vec3 center{};              // sphere: lattice points with |p − center| < radius
   float radius = 0.f;         // sphere
+  MeshSpec mesh;              // mesh: lattice points inside the closed surface
   std::optional<VelocitySpec> velocity;  // overrides the scene's initial_velocity
   bool cut_obstacles = false;            // carve out obstacle volumes instead of reporting an overlap
 };
 
 struct Obstacle {
-  enum class Shape { box, cylinder, sphere } shape = Shape::box;
+  enum class Shape { box, cylinder, sphere, mesh } shape = Shape::box;
   Aabb box{};             // box: physical faces
   Vec3 center{};          // sphere: centre; cylinder: axis position (x, y), z unused
   float radius = 0.f;     // sphere, cylinder
   // Cylinder (vertical axis): physical extent [z_min, z_max). Its particles are off the lattice:
   // rings at radius − (k + ½) l0 on every lattice level inside the extent (docs/scene_format.md).
   float z_min = 0.f, z_max = 0.f;
+  // Mesh: boundary particles inside the closed surface (a solid), or outside it when `outside` (a
+  // vessel whose inside holds the fluid); layered by their distance to the surface.
+  MeshSpec mesh;
+  bool outside = false;
   int wall_layers = 2;    // >= 1
   int dummy_layers = 2;   // >= 0
 };

@@ -6,6 +6,7 @@
 set -euo pipefail
 fgn=$1
 work=$2
+src=$(cd "$(dirname "$0")/../.." && pwd)
 rm -rf "$work" && mkdir -p "$work"
 cd "$work"
 cat > tank.json <<'JSON'
@@ -41,6 +42,17 @@ grep -q "| pressure |" nets.md || fail "eval nets printed no pressure row"
 grep -q "one-step" steps.md || fail "eval steps printed no table"
 "$fgn" render fgn.h5 --frames 0,-1 --out pictures
 ls pictures/*.png > /dev/null || fail "render wrote no picture"
+"$fgn" export ply mps.h5 --boundary -o ply > ply.txt
+[ "$(grep -c 'mps_000.*ply' ply.txt)" -eq 4 ] && [ -s ply/mps_boundary.ply ] || fail "export ply did not write 4 frames and the boundary"
+"$fgn" export gauges mps.h5 --gauge height:0.15,0.15 --gauge pressure:0.15,0.15,0.1 --gauge front:+x -o gauges.csv > /dev/null
+[ "$(grep -vc '^#' gauges.csv)" -eq 5 ] && grep -q '^step,time,"height:0.15,0.15","pressure:0.15,0.15,0.1","front:+x"$' gauges.csv ||
+  fail "export gauges wrote no header and 4 rows"
+cat > bunny.json <<JSON
+{"physics": {"l0": 0.05}, "container": {"min": [0.025, 0.025, 0.025], "max": [1.025, 1.025, 1.525]},
+ "obstacles": [{"shape": "mesh", "mesh": "$src/scenes/meshes/bunny.obj", "scale": 0.6, "translate": [0.525, 0.525, 0.025]}],
+ "fluid": [{"min": [0.225, 0.225, 0.825], "max": [0.825, 0.825, 1.125]}], "run": {"steps": 5}}
+JSON
+"$fgn" simulate bunny.json --backend cpu -o bunny.h5 --quiet
 "$fgn" bench breakdown kernels --quick --backend cpu -o bench --quiet
 for f in bench/results.json bench/results.md; do [ -s "$f" ] || fail "bench did not write $f"; done
 grep -q '"breakdown"' bench/results.json && grep -q '"kernels"' bench/results.json || fail "bench results miss a suite"
@@ -73,4 +85,7 @@ expect_error "pressure net only" "$fgn" train --net all --residual-weight 1 --da
 expect_error "nosuch" "$fgn" bench nosuch --quick -o bench
 expect_error "nosuch" "$fgn" stress nosuch --quick -o stress
 expect_error "missing.h5" "$fgn" bench breakdown --quick --model missing.h5 -o bench
+expect_error "gauge 'depth:1'" "$fgn" export gauges mps.h5 --gauge depth:1 -o bad.csv
+sed 's/"scale": 0.6/"scale": 0.6, "side": "above"/' bunny.json > bad_mesh.json
+expect_error "obstacles\[0\].side" "$fgn" simulate bad_mesh.json --backend cpu -o bad.h5
 echo "smoke: all commands ran"
