@@ -15,6 +15,7 @@ option(FGN_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(FGN_BUILD_BENCHMARKS "Build the benchmark executables" ON)
 option(FGN_CUDA_DEBUG_SYNC "Synchronise and check after every CUDA kernel launch (locates device faults)" OFF)
 option(FGN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer (host code)" OFF)
+option(FGN_FUZZ "Build the libFuzzer targets of the input readers (tests/fuzz; needs Clang)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -74,6 +75,13 @@ if(FGN_SANITIZE)
   target_compile_options(fgn_options INTERFACE
     $<$<COMPILE_LANGUAGE:CXX>:-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined>)
   target_link_options(fgn_options INTERFACE -fsanitize=address,undefined)
+endif()
+if(FGN_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "FGN_FUZZ needs Clang for libFuzzer: configure with -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  # Coverage instrumentation of the library, so that the fuzzers are guided through the readers.
+  target_compile_options(fgn_options INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-fsanitize=fuzzer-no-link>)
 endif()
 
 # --- the library ----------------------------------------------------------------------------------

@@ -12,6 +12,7 @@
 #include "fgn/detail/parallel.hpp"
 #include "fgn/error.hpp"
 #include "fgn/fgn_graphs.hpp"
+#include "fgn/memory_estimate.hpp"
 #include "fgn/neighbor_search.hpp"
 #include "fgn/nn/fused.hpp"
 #include "fgn/nn/networks.hpp"
@@ -224,6 +225,7 @@ struct FgnSolver::Impl {
 FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& model,
                      const std::string& model_path, const LatticeConstants* lattice) {
   nn::check_model_for_scene(model, model_path, scene);
+  require_device_memory(ctx, SolverKind::fgn, initial.counts(), scene.source.empty() ? scene.name : scene.source);
   impl_ = std::make_unique<Impl>(ctx, scene, ParticleSet(initial, ctx.space()), model,
                                  lattice ? *lattice
                                          : initial_lattice_constants(initial, scene.physics.l0,
@@ -236,6 +238,8 @@ FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const SolverState& state,
                      const std::string& model_path) {
   nn::check_model_for_scene(model, model_path, scene);
   check_solver_state(state, "FGN solver state");
+  require_device_memory(ctx, SolverKind::fgn, state.particles.counts(),
+                        scene.source.empty() ? scene.name : scene.source);
   impl_ = std::make_unique<Impl>(ctx, scene, particle_set_from(state, ctx.space()), model, state.lattice,
                                  state.domain, state.step, state.removed);
 }

@@ -19,6 +19,7 @@
 #include "fgn/detail/parallel.hpp"
 #include "fgn/detail/particle_ops.hpp"
 #include "fgn/detail/primitives.hpp"
+#include "fgn/memory_estimate.hpp"
 #include "fgn/neighbor_search.hpp"
 #include "fluid_bookkeeping.hpp"
 
@@ -250,15 +251,18 @@ struct MpsSolver::Impl {
   }
 };
 
-MpsSolver::MpsSolver(Context& ctx, const Scene& scene, const HostParticles& initial)
-    : impl_(std::make_unique<Impl>(ctx, scene, ParticleSet(initial, ctx.space()),
-                                   initial_lattice_constants(initial, scene.physics.l0,
-                                                             scene.solver.mps.re_number_density,
-                                                             scene.solver.mps.re_laplacian),
-                                   scene_domain(scene, initial), 0, 0)) {}
+MpsSolver::MpsSolver(Context& ctx, const Scene& scene, const HostParticles& initial) {
+  require_device_memory(ctx, SolverKind::mps, initial.counts(), scene.source.empty() ? scene.name : scene.source);
+  impl_ = std::make_unique<Impl>(ctx, scene, ParticleSet(initial, ctx.space()),
+                                 initial_lattice_constants(initial, scene.physics.l0, scene.solver.mps.re_number_density,
+                                                           scene.solver.mps.re_laplacian),
+                                 scene_domain(scene, initial), 0, 0);
+}
 
 MpsSolver::MpsSolver(Context& ctx, const Scene& scene, const SolverState& state) {
   check_solver_state(state, "MPS solver state");
+  require_device_memory(ctx, SolverKind::mps, state.particles.counts(),
+                        scene.source.empty() ? scene.name : scene.source);
   impl_ = std::make_unique<Impl>(ctx, scene, particle_set_from(state, ctx.space()), state.lattice, state.domain,
                                  state.step, state.removed);
 }

@@ -66,13 +66,15 @@ FGN_KERNEL void dense_tile(const DenseArgs<T>& p, std::int64_t r, std::int64_t r
       for (int j = 0; j < NV; ++j) acc[i][j] += s * wv[j];
     }
   }
-  for (int i = 0; i < R; ++i) in[i] = p.b + static_cast<std::size_t>(r + std::min(i, rows - 1)) * p.ldb;
-  for (std::uint32_t k = 0; k < p.cb; ++k, wk += stride) {
-    Vt wv[NV];
-    for (int j = 0; j < NV; ++j) std::memcpy(&wv[j], wk + j * V, sizeof(Vt));
-    for (int i = 0; i < R; ++i) {
-      const T s = in[i][k];
-      for (int j = 0; j < NV; ++j) acc[i][j] += s * wv[j];
+  if (p.cb > 0) {  // the second input (no row pointers into a null b)
+    for (int i = 0; i < R; ++i) in[i] = p.b + static_cast<std::size_t>(r + std::min(i, rows - 1)) * p.ldb;
+    for (std::uint32_t k = 0; k < p.cb; ++k, wk += stride) {
+      Vt wv[NV];
+      for (int j = 0; j < NV; ++j) std::memcpy(&wv[j], wk + j * V, sizeof(Vt));
+      for (int i = 0; i < R; ++i) {
+        const T s = in[i][k];
+        for (int j = 0; j < NV; ++j) acc[i][j] += s * wv[j];
+      }
     }
   }
   const std::uint32_t out = pw.outputs;

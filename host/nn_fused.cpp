@@ -20,10 +20,12 @@ dc::FusedMlp fused_mlp(const MlpLayout& m, const float* params) {
   f.in = m.sizes[0];
   f.hidden = m.sizes[1];
   f.out = m.sizes[2];
-  f.w1 = params + m.weight_offset[0];
-  f.b1 = params + m.bias_offset[0];
-  f.w2 = params + m.weight_offset[1];
-  f.b2 = params + m.bias_offset[1];
+  if (params) {  // null: the sizes alone (for the shared-memory checks)
+    f.w1 = params + m.weight_offset[0];
+    f.b1 = params + m.bias_offset[0];
+    f.w2 = params + m.weight_offset[1];
+    f.b2 = params + m.bias_offset[1];
+  }
   return f;
 }
 

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Debian packages the build and the tests need (Debian 12 / Ubuntu 24.04).
-# Only what is missing is installed; nothing is downloaded outside the package manager.
+# Only what is missing is installed; nothing is downloaded outside the package manager. Further
+# packages may be named as arguments (scripts/test-sanitizers.sh adds Clang and its runtimes).
 set -euo pipefail
 
 packages=(
@@ -8,6 +9,7 @@ packages=(
   libhdf5-dev zlib1g-dev libeigen3-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libbenchmark-dev
 )
+packages+=("$@")
 
 missing=()
 for p in "${packages[@]}"; do

@@ -20,6 +20,15 @@ target_compile_definitions(fgn_test_trajectory_writer PRIVATE ${HDF5_DEFINITIONS
 add_dependencies(fgn_tests fgn_test_trajectory_writer)
 target_compile_definitions(fgn_tests PRIVATE
   FGN_TEST_TRAJECTORY_WRITER="$<TARGET_FILE:fgn_test_trajectory_writer>")
+# Helper of the input fuzz tests: one structured mutation (a field deleted, reshaped, NaN-filled or
+# retyped) of a copy of an HDF5 file.
+add_executable(fgn_test_hdf5_mutate ${CMAKE_CURRENT_SOURCE_DIR}/tools/hdf5_mutate.cpp)
+target_link_libraries(fgn_test_hdf5_mutate PRIVATE ${HDF5_C_LIBRARIES})
+target_include_directories(fgn_test_hdf5_mutate SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
+target_compile_definitions(fgn_test_hdf5_mutate PRIVATE ${HDF5_DEFINITIONS})
+target_compile_features(fgn_test_hdf5_mutate PRIVATE cxx_std_17)
+add_dependencies(fgn_tests fgn_test_hdf5_mutate)
+target_compile_definitions(fgn_tests PRIVATE FGN_TEST_HDF5_MUTATE="$<TARGET_FILE:fgn_test_hdf5_mutate>")
 # LD_PRELOAD shim that tears a chosen write of the helper process, as a kill inside write() can.
 add_library(fgn_test_tear_writes MODULE ${CMAKE_CURRENT_SOURCE_DIR}/tools/tear_writes.cpp)
 target_compile_options(fgn_test_tear_writes PRIVATE -Wall -Wextra -Wpedantic -Wshadow)
@@ -40,3 +49,7 @@ add_test(NAME Cli.CheckpointSurvivesKills
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/checkpoint_kill.sh $<TARGET_FILE:fgn>
                  $<TARGET_FILE:fgn_test_trajectory_compare> ${CMAKE_BINARY_DIR}/cli_checkpoint_kill)
 set_tests_properties(Cli.CheckpointSurvivesKills PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_NUM_THREADS=2")
+
+if(FGN_FUZZ)
+  add_subdirectory(fuzz)
+endif()

@@ -1,10 +1,14 @@
 // Generated-corpus fuzzing of the input readers: thousands of mutations of the shipped scene files
 // through the scene parser, and model files cut at every length through the model reader. Every input
 // must either be accepted or refused with fgn::Error (a message naming the file); nothing may crash,
-// hang or throw anything else. Seeded, so a failure reproduces.
+// hang or throw anything else. Seeded, so a failure reproduces. Valid HDF5 files (a model, a
+// trajectory) with one field deleted, reshaped, filled with NaN or retyped (tools/hdf5_mutate.cpp), for
+// every field in turn. The libFuzzer targets of tests/fuzz go further on the text and zip readers.
 #include <gtest/gtest.h>
 
 #include <cctype>
+#include <cstdlib>
+#include <sys/wait.h>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -14,6 +18,7 @@
 #include "fgn/error.hpp"
 #include "fgn/nn/model.hpp"
 #include "fgn/scene.hpp"
+#include "fgn/trajectory.hpp"
 #include "test_util.hpp"
 
 namespace fgn {
@@ -124,6 +129,90 @@ TEST(Fuzz, ModelReaderRefusesEveryTruncation) {
       ADD_FAILURE() << "cut at " << n << ": not an fgn::Error: " << e.what();
     }
   }
+}
+
+// Runs `check` on every structured mutation of `file`; returns how many were refused with fgn::Error
+// (the others were accepted). Any other exception is a failure; a crash ends the test binary.
+template <class Check>
+int refusals_of_every_mutation(const std::string& file, const std::string& mutated, Check&& check, int& mutations) {
+  int refused = 0;
+  for (mutations = 0;; ++mutations) {
+    const std::string cmd = std::string(FGN_TEST_HDF5_MUTATE) + " " + file + " " + mutated + " " +
+                            std::to_string(mutations) + " > " + mutated + ".log 2>&1";
+    const int rc = std::system(cmd.c_str());
+    if (WIFEXITED(rc) && WEXITSTATUS(rc) == 3) break;
+    if (!WIFEXITED(rc) || WEXITSTATUS(rc) != 0) {
+      ADD_FAILURE() << "the mutation tool failed at " << mutations << ": " << read_text(mutated + ".log");
+      break;
+    }
+    try {
+      check(mutated);
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(mutated), std::string::npos) << e.what();
+      ++refused;
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << read_text(mutated + ".log") << ": not an fgn::Error: " << e.what();
+    }
+  }
+  return refused;
+}
+
+TEST(Fuzz, ModelReaderSurvivesEveryFieldMutation) {
+  nn::FgnModel m;
+  m.l0 = 0.05f;
+  m.dt = 0.002f;
+  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure})
+    m.slot(r) = nn::new_net(r, nn::default_config(r), nn::default_cutoff(r), 1);
+  const std::string path = std::string(FGN_BINARY_DIR) + "/fuzz_mutate_model.h5";
+  nn::save_model(path, m, true);
+  int mutations = 0;
+  const int refused = refusals_of_every_mutation(
+      path, std::string(FGN_BINARY_DIR) + "/fuzz_mutated_model.h5", [](const std::string& f) { (void)nn::load_model(f); },
+      mutations);
+  EXPECT_GT(mutations, 40);
+  // Deleting, reshaping or retyping a weight can never give a usable model.
+  EXPECT_GT(refused, mutations / 2);
+}
+
+TEST(Fuzz, TrajectoryReaderSurvivesEveryFieldMutation) {
+  const std::string path = std::string(FGN_BINARY_DIR) + "/fuzz_mutate_run.h5";
+  HostParticles boundary;
+  boundary.push_back({0, 0, 0}, {}, ParticleKind::wall);
+  boundary.push_back({0, 0, -0.05f}, {}, ParticleKind::dummy);
+  {
+    TrajectoryWriterOptions o;
+    o.overwrite = true;
+    o.xdmf = false;
+    TrajectoryMetadata md;
+    md.scene = "fuzz";
+    md.l0 = 0.05;
+    md.dt = 0.002;
+    TrajectoryWriter w(path, md, boundary, o);
+    for (int f = 0; f < 3; ++f) {
+      TrajectoryFrame fr;
+      fr.step = 10 * f;
+      fr.time = 0.02 * f;
+      for (std::uint32_t i = 0; i < 4; ++i) {
+        fr.position.push_back({0.05f * i, 0, 0.05f});
+        fr.velocity.push_back({});
+        fr.pressure.push_back(1.f);
+        fr.number_density.push_back(14.f);
+        fr.id.push_back(i);
+      }
+      w.write_frame(fr);
+    }
+  }
+  int mutations = 0;
+  const int refused = refusals_of_every_mutation(
+      path, std::string(FGN_BINARY_DIR) + "/fuzz_mutated_run.h5",
+      [](const std::string& f) {
+        const TrajectoryReader r(f);
+        (void)r.boundary();
+        for (std::size_t k = 0; k < r.num_frames(); ++k) (void)r.read_frame(k);
+      },
+      mutations);
+  EXPECT_GT(mutations, 20);
+  EXPECT_GT(refused, mutations / 2);
 }
 
 }  // namespace

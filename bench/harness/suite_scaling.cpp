@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "fgn/error.hpp"
+#include "fgn/memory_estimate.hpp"
 #include "fgn/fgn_solver.hpp"
 #include "fgn/mps.hpp"
 #include "fgn/plot.hpp"
@@ -123,6 +124,9 @@ SuiteResult run_scaling(const Options& o) {
           row.ran[c] = true;
         }
       } catch (const DeviceError& e) {
+        out_of_memory = true;
+        stop_reason = "stopped at " + fmt_count(n) + " fluid particles: " + e.what();
+      } catch (const OutOfDeviceMemory& e) {  // refused up front by the solver's estimate
         out_of_memory = true;
         stop_reason = "stopped at " + fmt_count(n) + " fluid particles: " + e.what();
       }

@@ -1,7 +1,10 @@
-// `fgn render RUN.h5`: PNG pictures of frames of a trajectory.
+// `fgn render RUN.h5`: PNG pictures of frames of a trajectory, and with --video an MP4 of them.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <string>
 #include <vector>
@@ -22,7 +25,64 @@ struct RenderCommand {
   int width = 1280, height = 720;
   std::vector<double> range, eye, target;
   bool no_walls = false;
+  std::string video;  // MP4 of the frames (ffmpeg)
+  double fps = 30;
 };
+
+std::vector<float> field_values(const TrajectoryFrame& f, ColourField field) {
+  std::vector<float> values(f.size());
+  for (std::size_t i = 0; i < f.size(); ++i) {
+    switch (field) {
+      case ColourField::speed: values[i] = norm(f.velocity[i]); break;
+      case ColourField::pressure: values[i] = f.pressure[i]; break;
+      case ColourField::density: values[i] = f.number_density[i]; break;
+    }
+  }
+  return values;
+}
+
+// The top of a frame's default colour range: the 99th percentile of its values.
+double field_range_top(const TrajectoryFrame& f, ColourField field) {
+  std::vector<float> v = field_values(f, field);
+  if (v.empty()) return 0;
+  const std::size_t k = static_cast<std::size_t>(0.99 * static_cast<double>(v.size() - 1));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return std::isfinite(v[k]) ? v[k] : 0;
+}
+
+std::string shell_quoted(const std::string& s) {
+  std::string q = "'";
+  for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
+  return q + "'";
+}
+
+// H.264 MP4 of the pictures in order (ffmpeg's concat list, each shown 1/fps s), written to a
+// temporary name and renamed into place.
+void write_video(const std::vector<std::string>& pictures, double fps, const std::string& out) {
+  FGN_EXPECTS(fps > 0 && fps <= 240, "--fps must lie in (0, 240], got ", fps);
+  const std::string list = out + ".frames.txt";
+  {
+    std::ofstream f(list);
+    FGN_EXPECTS(static_cast<bool>(f), "cannot write ", list);
+    f << "ffconcat version 1.0\n";
+    for (const std::string& p : pictures) {
+      f << "file " << shell_quoted(std::filesystem::absolute(p).string()) << "\nduration " << 1.0 / fps << "\n";
+    }
+    // The concat demuxer takes the last duration only when the last file is listed once more.
+    f << "file " << shell_quoted(std::filesystem::absolute(pictures.back()).string()) << "\n";
+  }
+  const std::string tmp = out + ".tmp.mp4";
+  const std::string cmd = "ffmpeg -y -loglevel error -f concat -safe 0 -i " + shell_quoted(list) +
+                          " -vf 'pad=ceil(iw/2)*2:ceil(ih/2)*2' -c:v libx264 -pix_fmt yuv420p -r " +
+                          std::to_string(fps) + " " + shell_quoted(tmp);
+  const int rc = std::system(cmd.c_str());
+  std::filesystem::remove(list);
+  FGN_EXPECTS(rc == 0, "ffmpeg failed (status ", rc, ") writing ", out);
+  std::error_code ec;
+  std::filesystem::rename(tmp, out, ec);
+  FGN_EXPECTS(!ec, "cannot rename ", tmp, " to ", out, " (", ec.message(), ")");
+  std::printf("%s\n", out.c_str());
+}
 
 void run_render(const RenderCommand& c) {
   const TrajectoryReader run(c.run);
@@ -44,22 +104,27 @@ void run_render(const RenderCommand& c) {
     cam.target = {static_cast<float>(c.target[0]), static_cast<float>(c.target[1]), static_cast<float>(c.target[2])};
     o.camera = cam;
   }
+  if (!c.video.empty()) {
+    FGN_EXPECTS(std::system("command -v ffmpeg > /dev/null 2>&1") == 0,
+                "--video needs ffmpeg, which is not installed (Debian: apt-get install ffmpeg)");
+    // One colour range for every frame of a video, so that colours do not flicker between frames.
+    if (c.range.empty()) {
+      double hi = 0;
+      for (std::size_t k : frames) hi = std::max(hi, field_range_top(run.read_frame(k), o.field));
+      o.range_lo = 0;
+      o.range_hi = hi > 0 ? hi : 1;
+    }
+  }
   const HostParticles boundary = run.boundary();
   const float l0 = static_cast<float>(run.metadata().l0);
   const std::string prefix = c.prefix.empty() ? std::filesystem::path(c.run).stem().string() : c.prefix;
   std::error_code ec;
   std::filesystem::create_directories(c.out_dir, ec);
   FGN_EXPECTS(!ec, "--out ", c.out_dir, ": cannot create the folder (", ec.message(), ")");
+  std::vector<std::string> written;
   for (std::size_t k : frames) {
     const TrajectoryFrame f = run.read_frame(k);
-    std::vector<float> values(f.size());
-    for (std::size_t i = 0; i < f.size(); ++i) {
-      switch (o.field) {
-        case ColourField::speed: values[i] = norm(f.velocity[i]); break;
-        case ColourField::pressure: values[i] = f.pressure[i]; break;
-        case ColourField::density: values[i] = f.number_density[i]; break;
-      }
-    }
+    const std::vector<float> values = field_values(f, o.field);
     char title[160];
     std::snprintf(title, sizeof title, "%s (%s)  t = %.3f s  %zu fluid", run.metadata().scene.c_str(),
                   run.metadata().solver.c_str(), f.time, f.size());
@@ -70,7 +135,9 @@ void run_render(const RenderCommand& c) {
     const std::string path = c.out_dir + "/" + prefix + name;
     write_png(path, img);
     std::printf("%s\n", path.c_str());
+    written.push_back(path);
   }
+  if (!c.video.empty()) write_video(written, c.fps, c.video);
 }
 
 }  // namespace
@@ -93,6 +160,9 @@ void add_render_command(CLI::App& app) {
   cmd->add_option("--out", c->out_dir, "Folder for the pictures")->capture_default_str();
   cmd->add_option("--prefix", c->prefix, "File name prefix (default: the trajectory's name)");
   cmd->add_flag("--no-walls", c->no_walls, "Do not draw wall particles");
+  cmd->add_option("--video", c->video,
+                  "Also write an MP4 of the pictures (needs ffmpeg; one colour range for all frames unless --range)");
+  cmd->add_option("--fps", c->fps, "Frames per second of the video")->capture_default_str();
   cmd->callback([c] { run_render(*c); });
 }
 

@@ -146,7 +146,7 @@ void run(const StressOptions& o) {
       scenes.push_back(small_tank());
     } else {
       for (const char* f : {"dam_collapse_4k", "dam_collapse_30k", "water_fall_25k", "hydrostatic_tank",
-                            "reference_dam_col_4k", "reference_water_box"})
+                            "reference_dam_col_4k", "reference_water_box", "bunny_obstacle", "viscous_bunnies"})
         scenes.push_back(load_scene(std::string(source_dir()) + "/scenes/" + f + ".json"));
     }
     const std::int64_t steps = o.steps > 0 ? o.steps : (o.quick ? 100 : 10000);

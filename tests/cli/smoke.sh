@@ -42,6 +42,10 @@ grep -q "| pressure |" nets.md || fail "eval nets printed no pressure row"
 grep -q "one-step" steps.md || fail "eval steps printed no table"
 "$fgn" render fgn.h5 --frames 0,-1 --out pictures
 ls pictures/*.png > /dev/null || fail "render wrote no picture"
+if command -v ffmpeg > /dev/null; then
+  "$fgn" render mps.h5 --out video --width 160 --height 96 --video video/mps.mp4 > /dev/null
+  [ -s video/mps.mp4 ] && [ ! -e video/mps.mp4.tmp.mp4 ] || fail "render --video wrote no MP4"
+fi
 "$fgn" export ply mps.h5 --boundary -o ply > ply.txt
 [ "$(grep -c 'mps_000.*ply' ply.txt)" -eq 4 ] && [ -s ply/mps_boundary.ply ] || fail "export ply did not write 4 frames and the boundary"
 "$fgn" export gauges mps.h5 --gauge height:0.15,0.15 --gauge pressure:0.15,0.15,0.1 --gauge front:+x -o gauges.csv > /dev/null
@@ -85,6 +89,7 @@ expect_error "pressure net only" "$fgn" train --net all --residual-weight 1 --da
 expect_error "nosuch" "$fgn" bench nosuch --quick -o bench
 expect_error "nosuch" "$fgn" stress nosuch --quick -o stress
 expect_error "missing.h5" "$fgn" bench breakdown --quick --model missing.h5 -o bench
+command -v ffmpeg > /dev/null || expect_error "needs ffmpeg" "$fgn" render mps.h5 --out video --video video/mps.mp4
 expect_error "gauge 'depth:1'" "$fgn" export gauges mps.h5 --gauge depth:1 -o bad.csv
 sed 's/"scale": 0.6/"scale": 0.6, "side": "above"/' bunny.json > bad_mesh.json
 expect_error "obstacles\[0\].side" "$fgn" simulate bad_mesh.json --backend cpu -o bad.h5

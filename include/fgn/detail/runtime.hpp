@@ -15,6 +15,14 @@ using StreamHandle = void*;
 
 void* allocate(std::size_t bytes, MemorySpace space);
 void deallocate(void* ptr, MemorySpace space) noexcept;
+
+// Bytes held through allocate() in one memory space now, and the most held at once since the last
+// reset_allocation_peak (for the memory estimates of fgn/memory_estimate.hpp and their tests).
+struct AllocationStats {
+  std::size_t current = 0, peak = 0;
+};
+AllocationStats allocation_stats(MemorySpace space);
+void reset_allocation_peak(MemorySpace space);
 // Copies bytes between any two spaces. With a stream, the copy is enqueued on it (asynchronous where
 // the runtime allows); without one (nullptr), the call returns when the copy is done.
 void copy_bytes(void* dst, MemorySpace dst_space, const void* src, MemorySpace src_space, std::size_t bytes,

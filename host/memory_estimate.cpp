@@ -1,0 +1,57 @@
+// Memory estimates of the solvers (include/fgn/memory_estimate.hpp).
+#include "fgn/memory_estimate.hpp"
+
+#include <cstdio>
+
+#include "fgn/detail/runtime.hpp"
+
+namespace fgn {
+namespace {
+
+// Coefficients fitted to the peak bytes held (detail::allocation_stats) over three steps of the
+// 4k and 30k dam collapses with the CPU backend, whose buffers are those of the CUDA backend:
+//   MPS 33.2 MiB (32,224 particles, 4,000 fluid) and 127.9 MiB (87,856, 30,000);
+//   FGN 25.8 MiB and 119.9 MiB (shipped model, layer-by-layer inference).
+// The MPS fit also matches the GPU's measured use on an H100 (bench/RESULTS.md): 30k 130 MiB
+// (fit 132), 200k 724 MiB (fit 700), 1M 3224 MiB (fit 3183).
+constexpr double mps_per_particle = 825, mps_per_fluid = 2053;
+constexpr double fgn_per_particle = 502, fgn_per_fluid = 2722;
+constexpr double margin = 1.25;  // splashes and compression change the neighbour counts
+
+std::string gib(double bytes) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.2f GiB", bytes / (1024.0 * 1024.0 * 1024.0));
+  return b;
+}
+
+}  // namespace
+
+MemoryEstimate estimate_memory(SolverKind solver, const ParticleCounts& counts) {
+  MemoryEstimate e;
+  e.solver = solver;
+  e.particles = counts.total();
+  e.fluid = counts.fluid;
+  const bool mps = solver == SolverKind::mps;
+  e.bytes = static_cast<std::size_t>((mps ? mps_per_particle : fgn_per_particle) * static_cast<double>(e.particles) +
+                                     (mps ? mps_per_fluid : fgn_per_fluid) * static_cast<double>(e.fluid));
+  return e;
+}
+
+void require_memory(const MemoryEstimate& e, std::size_t free_bytes, std::size_t total_bytes, const std::string& what) {
+  const double need = margin * static_cast<double>(e.bytes);
+  if (need <= static_cast<double>(free_bytes)) return;
+  throw OutOfDeviceMemory(detail::concat(
+      what, ": too large for the GPU: the ", e.solver == SolverKind::mps ? "MPS" : "FGN", " solver needs about ",
+      gib(need), " for ", e.particles, " particles (", e.fluid, " fluid; estimate with a 25 % margin), and the GPU has ",
+      gib(static_cast<double>(free_bytes)), " free of ", gib(static_cast<double>(total_bytes)),
+      "; use a coarser or smaller scene, or the CPU backend (--backend cpu)"));
+}
+
+void require_device_memory(const Context& ctx, SolverKind solver, const ParticleCounts& counts, const std::string& what) {
+  if (ctx.backend() != Backend::cuda) return;
+  std::size_t free_bytes = 0, total_bytes = 0;
+  detail::cuda::memory_info(free_bytes, total_bytes);
+  require_memory(estimate_memory(solver, counts), free_bytes, total_bytes, what);
+}
+
+}  // namespace fgn

@@ -1,0 +1,41 @@
+// The memory a run's solver holds, estimated from its particle counts before anything is allocated,
+// so that a scene too large for the GPU is refused up front with the estimate and the free memory
+// (the solvers' constructors do this on the CUDA backend).
+#pragma once
+
+#include <cstddef>
+#include <string>
+
+#include "fgn/context.hpp"
+#include "fgn/error.hpp"
+#include "fgn/particles.hpp"
+
+namespace fgn {
+
+// A run refused because its estimate exceeds the GPU's free memory.
+class OutOfDeviceMemory : public Error {
+ public:
+  using Error::Error;
+};
+
+enum class SolverKind { mps, fgn };
+
+struct MemoryEstimate {
+  SolverKind solver = SolverKind::mps;
+  std::size_t particles = 0, fluid = 0;
+  std::size_t bytes = 0;  // the solver's peak, allocation_stats measure
+};
+
+// bytes = per_particle · particles + per_fluid · fluid, with coefficients measured on the solvers'
+// own peaks (host/memory_estimate.cpp says where; tests/test_memory_estimate.cpp checks them on
+// other scenes).
+MemoryEstimate estimate_memory(SolverKind solver, const ParticleCounts& counts);
+
+// Throws OutOfDeviceMemory, naming `what` (the scene), the estimate with a margin of 25 %, and the
+// free and total memory, when the margin-inflated estimate exceeds `free_bytes`.
+void require_memory(const MemoryEstimate& e, std::size_t free_bytes, std::size_t total_bytes, const std::string& what);
+
+// On the CUDA backend: require_memory with the device's free memory now. Nothing on the CPU.
+void require_device_memory(const Context& ctx, SolverKind solver, const ParticleCounts& counts, const std::string& what);
+
+}  // namespace fgn
