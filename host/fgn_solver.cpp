@@ -118,6 +118,9 @@ struct FgnSolver::Impl {
         book(context, ps),
         steps(start_step) {
     book.set_removed(removed);
+    // New particles take the ids after the initial state's (a resumed run builds that state again).
+    book.set_sources(scene, start_step == 0 || scene.emitters.empty() ? ps.size() : build_particles(scene).size(),
+                     start_step);
     stats.step = steps;
     stats.removed = removed;
     const auto nb = static_cast<std::uint32_t>(ps.boundary_count());
@@ -218,6 +221,8 @@ struct FgnSolver::Impl {
     stats.max_speed = max_speed;
     stats.fluid = nf;
     stats.removed = book.removed();
+    stats.emitted = book.emitted();
+    stats.drained = book.drained();
     stats.clamped = book.clamped_last();
   }
 };

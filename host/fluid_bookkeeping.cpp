@@ -5,9 +5,13 @@
 #include "fgn/detail/parallel.hpp"
 #include "fgn/detail/particle_ops.hpp"
 #include "fgn/detail/primitives.hpp"
+#include "fgn/error.hpp"
 #include "fgn/mps.hpp"
 
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::KeepInsideOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::KeepOutsideSinksOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::EmitOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::ForceInflowOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::ScatterKeptOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::GatherFluidOp)
 FGN_DECLARE_CUDA_MAX(fgn::detail::HealthOp)
@@ -57,24 +61,118 @@ void FluidBookkeeping::gather(const std::uint32_t* map, std::size_t count) {
   copy_range(ps_.id.data() + first, scratch_.id.data(), count, sp, ctx_.stream());
 }
 
-void FluidBookkeeping::remove_outside(const Aabb& domain) {
+// Compacts the fluid rows to those `op` keeps (op writes keep[r] for row r).
+template <class KeepOp>
+std::size_t FluidBookkeeping::remove_unkept(const KeepOp& op_in) {
   const auto n = static_cast<std::uint32_t>(ps_.fluid_count());
-  if (n == 0) return;
+  if (n == 0) return 0;
   keep_.resize(n);
   slot_.resize(n);
   map_.resize(n);
-  const auto first = static_cast<std::uint32_t>(ps_.fluid_begin());
-  detail::parallel_for(ctx_, n, detail::KeepInsideOp{ps_.position.data(), first, domain.min, domain.max, keep_.data()});
+  KeepOp op = op_in;
+  op.x = ps_.position.data();
+  op.first = static_cast<std::uint32_t>(ps_.fluid_begin());
+  op.keep = keep_.data();
+  detail::parallel_for(ctx_, n, op);
   const std::uint32_t kept = detail::exclusive_scan(ctx_, keep_.data(), slot_.data(), n);
-  if (kept == n) return;
+  if (kept == n) return 0;
   detail::parallel_for(ctx_, n, detail::ScatterKeptOp{keep_.data(), slot_.data(), map_.data()});
   gather(map_.data(), kept);
   ps_.truncate_fluid(kept);
-  removed_ += n - kept;
+  return n - kept;
+}
+
+void FluidBookkeeping::remove_outside(const Aabb& domain) {
+  if (!sinks_.empty()) {
+    detail::KeepOutsideSinksOp op{};
+    op.boxes = static_cast<int>(sinks_.size());
+    for (std::size_t b = 0; b < sinks_.size(); ++b) op.lo[b] = sinks_[b].box.min, op.hi[b] = sinks_[b].box.max;
+    const std::size_t n = remove_unkept(op);
+    drained_ += n;
+    removed_ += n;
+  }
+  removed_ += remove_unkept(detail::KeepInsideOp{nullptr, 0, domain.min, domain.max, nullptr});
+}
+
+void FluidBookkeeping::set_sources(const Scene& scene, std::size_t id_base, std::int64_t steps_taken) {
+  FGN_EXPECTS(scene.sinks.size() <= detail::KeepOutsideSinksOp::max_boxes, "at most ",
+              detail::KeepOutsideSinksOp::max_boxes, " sinks");
+  FGN_EXPECTS(scene.emitters.size() * inflow_buffer_layers <= detail::ForceInflowOp::max_layers, "at most ",
+              detail::ForceInflowOp::max_layers / inflow_buffer_layers, " emitters");
+  sinks_ = scene.sinks;
+  l0_ = scene.physics.l0;
+  dt_ = scene.physics.dt;
+  sources_.clear();
+  emitted_ = 0;
+  next_id_ = id_base;
+  for (const Emitter& e : scene.emitters) {
+    Source s{e, Buffer<Vec3>(ctx_.space()), 0, {}};
+    const std::vector<Vec3> layer = emitter_layer(e, l0_);
+    s.layer.copy_from_host(layer.data(), layer.size(), ctx_.stream());
+    s.layer_size = layer.size();
+    sources_.push_back(std::move(s));
+  }
+  // A resumed run replays the schedule of the steps before it (ids and the inflow buffer).
+  for (std::int64_t step = 0; step < steps_taken && !sources_.empty(); ++step) emit_due(step, false);
+  ctx_.synchronize();
+}
+
+// Layer k of an emitter leaves its plane at t_k = start + k l0/|v|; at the step's start time t it is
+// (t − t_k) |v| downstream, so layers due within one step are spaced l0 apart as the inflow is.
+// fill: append its particles (else only the bookkeeping, when a resumed run replays the schedule).
+void FluidBookkeeping::let_out(Source& s, std::int64_t k, std::int64_t steps, bool fill) {
+  const double per_layer = static_cast<double>(l0_) / static_cast<double>(norm(s.emitter.velocity));
+  const double t_k = s.emitter.start + static_cast<double>(k) * per_layer;
+  if (fill) {
+    const auto first = static_cast<std::uint32_t>(ps_.size());
+    ps_.append_fluid(s.layer_size, ctx_.stream());
+    const Vec3 shift = static_cast<float>(static_cast<double>(steps) * dt_ - t_k) * s.emitter.velocity;
+    detail::parallel_for(ctx_, s.layer_size,
+                         detail::EmitOp{s.layer.data(), shift, s.emitter.velocity, first,
+                                        static_cast<std::uint32_t>(next_id_), ps_.position.data(), ps_.velocity.data(),
+                                        ps_.pressure.data(), ps_.number_density.data(), ps_.id.data(),
+                                        ps_.kind.data()});
+  }
+  s.recent.push_back({static_cast<std::uint32_t>(next_id_), t_k});
+  if (s.recent.size() > static_cast<std::size_t>(inflow_buffer_layers)) s.recent.erase(s.recent.begin());
+  next_id_ += s.layer_size;
+  emitted_ += s.layer_size;
+}
+
+void FluidBookkeeping::emit_due(std::int64_t steps, bool fill) {
+  const double t = static_cast<double>(steps) * dt_, t_prev = static_cast<double>(steps - 1) * dt_;
+  for (Source& s : sources_) {
+    const std::int64_t before = steps > 0 ? emitter_layers_by(s.emitter, l0_, t_prev) : 0;
+    const std::int64_t now = emitter_layers_by(s.emitter, l0_, t);
+    for (std::int64_t k = before; k < now; ++k) let_out(s, k, steps, fill);
+  }
+}
+
+void FluidBookkeeping::force_inflow(std::int64_t steps) {
+  detail::ForceInflowOp op{};
+  op.id = ps_.id.data();
+  op.x = ps_.position.data();
+  op.u = ps_.velocity.data();
+  op.first = static_cast<std::uint32_t>(ps_.fluid_begin());
+  const double t = static_cast<double>(steps) * dt_;
+  for (const Source& s : sources_)
+    for (const Layer& l : s.recent) {
+      op.id0[op.layers] = l.id0;
+      op.count[op.layers] = static_cast<std::uint32_t>(s.layer_size);
+      op.layer[op.layers] = s.layer.data();
+      op.shift[op.layers] = static_cast<float>(t - l.time) * s.emitter.velocity;
+      op.v[op.layers] = s.emitter.velocity;
+      ++op.layers;
+    }
+  if (op.layers > 0 && ps_.fluid_count() > 0) detail::parallel_for(ctx_, ps_.fluid_count(), op);
 }
 
 void FluidBookkeeping::begin_step(std::int64_t steps, const Aabb& domain, CellGrid& fluid_grid) {
   if (steps > 0 && steps % removal_every == 0) remove_outside(domain);
+  if (!sources_.empty()) {
+    emit_due(steps, true);
+    force_inflow(steps);
+  }
   if (steps % reorder_every == 0 && ps_.fluid_count() > 1) {
     const auto first = static_cast<std::uint32_t>(ps_.fluid_begin());
     fluid_grid.bin_async(ctx_, Span<const Vec3>(ps_.position.data() + first, ps_.fluid_count()), first);

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "fgn/context.hpp"
 #include "fgn/neighbor_search.hpp"
@@ -23,7 +24,15 @@ class FluidBookkeeping {
 
   FluidBookkeeping(Context& ctx, ParticleSet& ps);
 
-  // Before step `steps` (0-based): removal and reordering when due, then the snapshot.
+  // The scene's emitters and sinks. `id_base`: the particle count of the run's initial state (new
+  // particles take the ids after it); `steps_taken`: where the run starts (a resumed run has let out
+  // the layers due before it).
+  void set_sources(const Scene& scene, std::size_t id_base, std::int64_t steps_taken);
+
+  // Before step `steps` (0-based): removal and reordering when due, the emitters' layers due by
+  // the step's start time, the inflow buffer (the newest inflow_buffer_layers layers of each emitter
+  // moved at the emitter's velocity), then the snapshot.
+  static constexpr int inflow_buffer_layers = 3;
   void begin_step(std::int64_t steps, const Aabb& domain, CellGrid& fluid_grid);
   // Enqueues the health value (largest fluid speed, +inf for non-finite state) into device memory.
   void health_async();
@@ -39,7 +48,10 @@ class FluidBookkeeping {
   std::uint32_t clamped_last() const { return clamped_last_; }
   std::uint64_t clamped_total() const { return clamped_total_; }
   void restore();
+  // Fluid particles removed since the start: outside the domain or in a sink (drained() of them).
   std::size_t removed() const { return removed_; }
+  std::size_t drained() const { return drained_; }
+  std::size_t emitted() const { return emitted_; }
   // A run continued from a saved state starts with that state's count.
   void set_removed(std::size_t n) { removed_ = n; }
 
@@ -53,12 +65,31 @@ class FluidBookkeeping {
   };
   void gather(const std::uint32_t* map, std::size_t count);
   void remove_outside(const Aabb& domain);
+  template <class KeepOp>
+  std::size_t remove_unkept(const KeepOp& op);  // returns how many were removed
+  void emit_due(std::int64_t steps, bool fill);
 
   Context& ctx_;
   ParticleSet& ps_;
   Copy snapshot_, scratch_;
   Buffer<std::uint32_t> keep_, slot_, map_, info_;
-  std::size_t removed_ = 0;
+  std::size_t removed_ = 0, drained_ = 0, emitted_ = 0;
+  struct Layer {
+    std::uint32_t id0;  // ids id0 … id0 + layer size − 1
+    double time;        // when it left the emitter's plane
+  };
+  struct Source {
+    Emitter emitter;
+    Buffer<Vec3> layer;
+    std::size_t layer_size = 0;
+    std::vector<Layer> recent;  // the inflow buffer: the newest layers, oldest first
+  };
+  void let_out(Source& s, std::int64_t k, std::int64_t steps, bool fill);
+  void force_inflow(std::int64_t steps);
+  std::vector<Source> sources_;
+  std::vector<Sink> sinks_;
+  float l0_ = 0, dt_ = 0;
+  std::size_t next_id_ = 0;
   bool guard_ = false;
   std::uint32_t clamped_last_ = 0;
   std::uint64_t clamped_total_ = 0;

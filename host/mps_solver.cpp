@@ -120,6 +120,9 @@ struct MpsSolver::Impl {
     FGN_EXPECTS(settings.re_number_density <= settings.re_laplacian,
                 "solver.mps.re_number_density must not exceed solver.mps.re_laplacian");
     book.set_removed(removed);
+    // New particles take the ids after the initial state's (a resumed run builds that state again).
+    book.set_sources(scene, start_step == 0 || scene.emitters.empty() ? ps.size() : build_particles(scene).size(),
+                     start_step);
     stats.step = steps;
     stats.removed = removed;
 
@@ -247,6 +250,8 @@ struct MpsSolver::Impl {
     stats.unknowns = unknowns;
     stats.fluid = n_fluid;
     stats.removed = book.removed();
+    stats.emitted = book.emitted();
+    stats.drained = book.drained();
     stats.clamped = book.clamped_last();
   }
 };

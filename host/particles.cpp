@@ -158,4 +158,15 @@ void ParticleSet::truncate_fluid(std::size_t n) {
   id.resize(total);
 }
 
+void ParticleSet::append_fluid(std::size_t n, detail::StreamHandle stream) {
+  counts_.fluid += n;
+  const std::size_t total = counts_.total();
+  position.resize_preserve(total, stream);
+  velocity.resize_preserve(total, stream);
+  kind.resize_preserve(total, stream);
+  pressure.resize_preserve(total, stream);
+  number_density.resize_preserve(total, stream);
+  id.resize_preserve(total, stream);
+}
+
 }  // namespace fgn

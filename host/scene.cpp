@@ -333,6 +333,37 @@ Obstacle read_obstacle(const Node& n) {
   return o;
 }
 
+Emitter read_emitter(const Node& n) {
+  if (!n.value().is_object()) n.fail_value("expected an object");
+  Emitter e;
+  if (n.has("shape")) e.shape = read_choice(n["shape"], {"disc", "rect"}) == 0 ? Emitter::Shape::disc : Emitter::Shape::rect;
+  n.expect_object(e.shape == Emitter::Shape::disc
+                      ? std::initializer_list<const char*>{"shape", "center", "velocity", "radius", "start", "end"}
+                      : std::initializer_list<const char*>{"shape", "center", "velocity", "size", "start", "end"});
+  e.center = read_vec3(n["center"]);
+  e.velocity = read_vec3(n["velocity"]);
+  if (!(norm2(e.velocity) > 0.f)) n["velocity"].fail_value("must not be zero (the direction of the inflow)");
+  if (e.shape == Emitter::Shape::disc) {
+    e.radius = read_positive(n["radius"]);
+  } else {
+    const int axes = (e.velocity.x != 0.f) + (e.velocity.y != 0.f) + (e.velocity.z != 0.f);
+    if (axes != 1) n["velocity"].fail_value("must lie along a coordinate axis for a rect emitter (use a disc otherwise)");
+    const auto v = read_numbers(n["size"], 2);
+    if (!(v[0] > 0 && v[1] > 0)) n["size"].fail_value("expected [a, b] with both positive");
+    e.size[0] = static_cast<float>(v[0]);
+    e.size[1] = static_cast<float>(v[1]);
+  }
+  if (n.has("start")) e.start = read_non_negative(n["start"]);
+  if (n.has("end")) e.end = read_float(n["end"]);
+  if (!(e.end > e.start)) n["end"].fail_value(detail::concat("must exceed start (", e.start, " s)"));
+  return e;
+}
+
+Sink read_sink(const Node& n) {
+  n.expect_object({"min", "max"});
+  return {read_box(n)};
+}
+
 MpsSettings read_mps(const Node& n) {
   n.expect_object({"re_number_density", "re_laplacian", "collision_distance", "restitution", "surface_beta", "gamma",
                    "cg_tolerance", "cg_relative", "cg_max_iterations", "cg_jacobi", "cg_warm_start"});
@@ -456,7 +487,7 @@ Scene parse_scene(const std::string& json_text, const std::string& origin) {
   const json doc = parse_json(json_text, origin);
   const Node root(doc, "", origin);
   root.expect_object({"name", "description", "physics", "lattice_origin", "container", "fluid", "obstacles",
-                      "initial_velocity", "domain", "particles_file", "solver", "run", "output"});
+                      "emitters", "sinks", "initial_velocity", "domain", "particles_file", "solver", "run", "output"});
 
   Scene s;
   s.source = origin;
@@ -471,6 +502,18 @@ Scene parse_scene(const std::string& json_text, const std::string& origin) {
   if (root.has("container")) s.container = read_container(root["container"]);
   if (root.has("fluid")) s.fluid = read_list<FluidBlock>(root["fluid"], read_fluid);
   if (root.has("obstacles")) s.obstacles = read_list<Obstacle>(root["obstacles"], read_obstacle);
+  if (root.has("emitters")) {
+    s.emitters = read_list<Emitter>(root["emitters"], read_emitter);
+    if (s.emitters.size() > max_emitters)
+      root["emitters"].fail(detail::concat("at most ", max_emitters, " emitters, got ", s.emitters.size()));
+  }
+  if (root.has("sinks")) {
+    s.sinks = read_list<Sink>(root["sinks"], read_sink);
+    if (s.sinks.size() > max_sinks) root["sinks"].fail(detail::concat("at most ", max_sinks, " sinks, got ", s.sinks.size()));
+  }
+  for (std::size_t k = 0; k < s.emitters.size(); ++k)
+    if (emitter_layer(s.emitters[k], s.physics.l0).empty())
+      root["emitters"].element(k).fail("its layer holds no particle at l0 (smaller than l0?)");
   if (root.has("initial_velocity")) s.initial_velocity = read_velocity(root["initial_velocity"]);
   if (root.has("domain")) {
     root["domain"].expect_object({"min", "max"});
@@ -511,9 +554,53 @@ Scene parse_scene(const std::string& json_text, const std::string& origin) {
     if (out.has("every")) s.output.every = read_integer(out["every"], 1, std::numeric_limits<std::int64_t>::max());
   }
 
-  if (s.fluid.empty() && !s.particles_file && !s.container.present && s.obstacles.empty())
-    root.fail("nothing to simulate: the scene has no fluid, no particles_file, no container and no obstacles");
+  if (s.fluid.empty() && !s.particles_file && !s.container.present && s.obstacles.empty() && s.emitters.empty())
+    root.fail("nothing to simulate: the scene has no fluid, no emitter, no particles_file, no container and no obstacles");
   return s;
+}
+
+std::vector<Vec3> emitter_layer(const Emitter& e, float l0) {
+  // Unit vectors a, b spanning the plane normal to the velocity.
+  const Vec3 n = (1.f / norm(e.velocity)) * e.velocity;
+  std::vector<Vec3> out;
+  if (e.shape == Emitter::Shape::rect) {
+    const int axis = e.velocity.x != 0.f ? 0 : e.velocity.y != 0.f ? 1 : 2;
+    const int ua = axis == 0 ? 1 : 0, ub = axis == 2 ? 1 : 2;
+    const auto count = [&](float extent) { return static_cast<long>(std::floor(extent / l0 + 1e-4)); };
+    const long na = count(e.size[0]), nb = count(e.size[1]);
+    if (static_cast<double>(na) * static_cast<double>(nb) > 1e8) return out;
+    for (long j = 0; j < nb; ++j)
+      for (long i = 0; i < na; ++i) {
+        float c[3] = {e.center.x, e.center.y, e.center.z};
+        c[ua] += (static_cast<float>(i) + 0.5f) * l0 - 0.5f * static_cast<float>(na) * l0;
+        c[ub] += (static_cast<float>(j) + 0.5f) * l0 - 0.5f * static_cast<float>(nb) * l0;
+        out.push_back({c[0], c[1], c[2]});
+      }
+    return out;
+  }
+  // Disc: a = the unit vector of the coordinate axis least aligned with n, made normal to it; b = n × a.
+  const float ax = std::fabs(n.x), ay = std::fabs(n.y), az = std::fabs(n.z);
+  const Vec3 pick = ax <= ay && ax <= az ? Vec3{1, 0, 0} : ay <= az ? Vec3{0, 1, 0} : Vec3{0, 0, 1};
+  Vec3 a = pick - dot(pick, n) * n;
+  a = (1.f / norm(a)) * a;
+  const Vec3 b{n.y * a.z - n.z * a.y, n.z * a.x - n.x * a.z, n.x * a.y - n.y * a.x};
+  const long m = static_cast<long>(std::ceil(e.radius / l0));
+  if (static_cast<double>(m) * static_cast<double>(m) > 1e8) return out;
+  for (long j = -m; j <= m; ++j)
+    for (long i = -m; i <= m; ++i) {
+      const float di = static_cast<float>(i) * l0, dj = static_cast<float>(j) * l0;
+      if (di * di + dj * dj < e.radius * e.radius) out.push_back(e.center + di * a + dj * b);
+    }
+  return out;
+}
+
+std::int64_t emitter_layers_by(const Emitter& e, float l0, double t) {
+  if (t < e.start) return 0;
+  const double per_layer = static_cast<double>(l0) / static_cast<double>(norm(e.velocity));
+  const double until = std::min(t, e.end) - e.start;
+  if (until < 0) return 0;
+  // The tolerance absorbs the rounding of float l0, dt and speeds (layer times fall on step times).
+  return static_cast<std::int64_t>(std::floor(until / per_layer + 1e-6)) + 1;
 }
 
 Scene load_scene(const std::string& path) {

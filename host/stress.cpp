@@ -59,12 +59,14 @@ struct Observer {
   float floor_z = 0;
   Vec3 g;
 
-  StressCheck check(const ParticleSet& ps, std::int64_t step, double time, std::size_t removed) const {
+  StressCheck check(const ParticleSet& ps, std::int64_t step, double time, std::size_t removed,
+                    std::size_t emitted) const {
     const HostParticles h = ps.to_host();
     StressCheck c;
     c.step = step;
     c.time = time;
     c.removed = removed;
+    c.emitted = emitted;
     const std::size_t first = h.counts().boundary();
     c.fluid = h.size() - first;
     std::vector<Vec3> x(h.position.begin() + static_cast<std::ptrdiff_t>(first), h.position.end());
@@ -85,7 +87,8 @@ struct Observer {
 template <class Solver>
 void roll(Solver& solver, const Observer& obs, std::int64_t steps, std::int64_t check_every, StressRun& run) {
   const auto take = [&] {
-    const StressCheck c = obs.check(solver.particles(), solver.steps_taken(), solver.time(), solver.last_stats().removed);
+    const StressCheck c = obs.check(solver.particles(), solver.steps_taken(), solver.time(), solver.last_stats().removed,
+                                    solver.last_stats().emitted);
     run.checks.push_back(c);
   };
   take();
@@ -147,9 +150,9 @@ StressRun stress_rollout(Context& ctx, const Scene& scene, const StressSolver& s
     run.max_outside = std::max(run.max_outside, c.outside);
     run.max_speed = std::max(run.max_speed, c.max_speed);
     run.max_interior_density_deviation = std::max(run.max_interior_density_deviation, c.interior_density_deviation);
-    if (c.fluid + c.removed != run.fluid_initial) run.count_conserved = false;
-    // Energy may only be compared while no particle has left (a removed particle takes its energy).
-    if (c.removed == 0) run.energy_growth = std::max(run.energy_growth, (c.energy - c0.energy) / scale);
+    if (c.fluid + c.removed != run.fluid_initial + c.emitted) run.count_conserved = false;
+    // Energy may only be compared while no particle has left or come in (each takes or brings its energy).
+    if (c.removed == 0 && c.emitted == 0) run.energy_growth = std::max(run.energy_growth, (c.energy - c0.energy) / scale);
   }
   run.fluid_final = run.checks.back().fluid;
   run.removed = run.checks.back().removed;

@@ -74,6 +74,11 @@ const std::map<std::string, Counts>& expected_counts() {
     // them (tests/test_mesh.cpp checks the mesh queries against brute force and fluid against volume).
     t["bunny_obstacle.json"] = fluid(4800) + open_tank(40, 30, 50) + Counts{0, 828, 248};
     t["viscous_bunnies.json"] = fluid(3289) + open_tank(60, 30, 50);
+    t["terrain_reservoir.json"] = open_tank(40, 40, 40) + Counts{0, 7274, 2564};
+    // A radius-0.15 m cylinder over 20 levels: rings of 16, 9, 3 points (radial layers 1, 2 wall, 3
+    // dummy), the two end levels on each side all wall: 4·28 + 16·25 wall, 16·3 dummy. The channel's
+    // block of 59 × 20 × 10 less the 26 points per level the cylinder cuts out.
+    t["flow_around_cylinder.json"] = fluid(11800 - 260) + open_tank(60, 20, 20) + Counts{0, 4 * 28 + 16 * 25, 16 * 3};
     // The reference files as shipped (reference §8).
     t["reference_dam_col_4k.json"] = {4000, 12740, 15796};
     t["reference_water_box.json"] = {9000, 23560, 28296};

@@ -128,13 +128,13 @@ struct MpsRunner : Runner {
   std::size_t removed() const override { return s.last_stats().removed; }
   const char* log_header() const override {
     return "step,time_s,cg_iterations,cg_converged,cg_residual,cg_relative_residual,unknowns,max_speed,fluid,removed,"
-           "clamped";
+           "clamped,emitted,drained";
   }
   void log_row(std::FILE* f) const override {
     const MpsStepStats& st = s.last_stats();
-    std::fprintf(f, "%lld,%.6f,%d,%d,%.6e,%.6e,%u,%.6g,%zu,%zu,%u\n", static_cast<long long>(st.step), s.time(),
+    std::fprintf(f, "%lld,%.6f,%d,%d,%.6e,%.6e,%u,%.6g,%zu,%zu,%u,%zu,%zu\n", static_cast<long long>(st.step), s.time(),
                  st.cg_iterations, st.cg_converged ? 1 : 0, st.cg_residual, st.cg_relative_residual, st.unknowns,
-                 st.max_speed, st.fluid, st.removed, st.clamped);
+                 st.max_speed, st.fluid, st.removed, st.clamped, st.emitted, st.drained);
   }
   std::string progress() const override {
     std::ostringstream d;
@@ -175,12 +175,13 @@ struct FgnRunner : Runner {
   std::size_t fluid() const override { return s.last_stats().fluid; }
   std::size_t removed() const override { return s.last_stats().removed; }
   const char* log_header() const override {
-    return "step,time_s,collision_pairs,pressure_nodes,max_speed,fluid,removed,clamped";
+    return "step,time_s,collision_pairs,pressure_nodes,max_speed,fluid,removed,clamped,emitted,drained";
   }
   void log_row(std::FILE* f) const override {
     const FgnStepStats& st = s.last_stats();
-    std::fprintf(f, "%lld,%.6f,%u,%u,%.6g,%zu,%zu,%u\n", static_cast<long long>(st.step), s.time(), st.collision_pairs,
-                 st.pressure_nodes, st.max_speed, st.fluid, st.removed, st.clamped);
+    std::fprintf(f, "%lld,%.6f,%u,%u,%.6g,%zu,%zu,%u,%zu,%zu\n", static_cast<long long>(st.step), s.time(),
+                 st.collision_pairs, st.pressure_nodes, st.max_speed, st.fluid, st.removed, st.clamped, st.emitted,
+                 st.drained);
   }
   std::string progress() const override {
     std::ostringstream d;

@@ -26,6 +26,7 @@ struct FgnStepStats {
   std::uint32_t pressure_nodes = 0;    // particles carrying pressure
   float max_speed = 0.f;
   std::size_t fluid = 0, removed = 0;
+  std::size_t emitted = 0, drained = 0;  // let in by emitters, taken out by sinks (of removed)
   std::uint32_t clamped = 0;           // guard mode: particles slowed to solver.max_speed after this step
 };
 

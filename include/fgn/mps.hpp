@@ -28,7 +28,9 @@ struct MpsStepStats {
   std::uint32_t unknowns = 0;      // pressure unknowns (fluid and wall particles below the free surface)
   float max_speed = 0.f;           // m/s, over fluid particles
   std::size_t fluid = 0;           // fluid particles in the simulation
-  std::size_t removed = 0;         // fluid particles removed (left the domain) since the start
+  std::size_t removed = 0;         // fluid particles removed (left the domain or drained) since the start
+  std::size_t emitted = 0;         // fluid particles let in by emitters since the start
+  std::size_t drained = 0;         // of the removed, those taken out by sinks
   std::uint32_t clamped = 0;       // guard mode: particles slowed to solver.max_speed after this step
 };
 

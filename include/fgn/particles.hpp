@@ -89,6 +89,8 @@ class ParticleSet {
 
   // Keeps only the first n fluid particles (the boundary is untouched).
   void truncate_fluid(std::size_t n);
+  // Adds n fluid rows after the last (contents unset: the caller fills them); existing rows are kept.
+  void append_fluid(std::size_t n, detail::StreamHandle stream = nullptr);
 
   // Per-particle state. Sizes always equal size().
   Buffer<Vec3> position;

@@ -112,6 +112,34 @@ struct SolverSettings {
   float max_speed = 50.f;  // m/s: a faster particle means the run went bad and stops it
 };
 
+// An inflow: layers of fluid particles on an l0 square lattice in the plane through `center` normal
+// to `velocity`, a layer each time the previous one has travelled l0 at the emitter's speed (every
+// l0/|velocity| s, the first at `start`, none after `end`), all moving at `velocity`. Disc: lattice
+// points centre + l0 (i a + j b) with |p − centre| < radius (a, b unit vectors in the plane). Rect
+// (velocity along a coordinate axis): the lattice of `size` (the extents along the two other axes,
+// in x, y, z order) with points half a spacing inside its edges, like a box's faces.
+struct Emitter {
+  enum class Shape { disc, rect } shape = Shape::disc;
+  Vec3 center{};
+  Vec3 velocity{};  // m/s, not zero
+  float radius = 0.f;
+  float size[2] = {0.f, 0.f};
+  double start = 0.0, end = 1e300;  // s
+};
+
+// An outflow: fluid particles inside the box are removed (and counted as drained).
+struct Sink {
+  Aabb box{};
+};
+inline constexpr std::size_t max_sinks = 4;
+inline constexpr std::size_t max_emitters = 5;
+
+// The particles of one emitter layer in the emitter's plane.
+std::vector<Vec3> emitter_layer(const Emitter& e, float l0);
+// How many layers the emitter has let out by time t (0 before start; the layer k leaves at
+// start + k l0/|velocity|).
+std::int64_t emitter_layers_by(const Emitter& e, float l0, double t);
+
 struct RunSettings {
   std::int64_t steps = 1000;       // number of time steps
 };
@@ -130,6 +158,8 @@ struct Scene {
   Container container;
   std::vector<FluidBlock> fluid;
   std::vector<Obstacle> obstacles;
+  std::vector<Emitter> emitters;
+  std::vector<Sink> sinks;
   VelocitySpec initial_velocity;
   std::optional<Aabb> domain;      // particles leaving it are removed; default: see scene_domain()
   SolverSettings solver;

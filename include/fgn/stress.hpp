@@ -38,7 +38,7 @@ struct StressBounds {
 struct StressCheck {  // one check of a rollout
   std::int64_t step = 0;
   double time = 0;
-  std::size_t fluid = 0, removed = 0;
+  std::size_t fluid = 0, removed = 0, emitted = 0;  // removed: left the domain or drained by sinks
   std::size_t outside = 0;        // fluid particles outside the container's interior (through a wall)
   double max_speed = 0;           // m/s
   double energy = 0;              // J/kg summed over fluid particles

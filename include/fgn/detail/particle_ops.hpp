@@ -1,11 +1,13 @@
 // Operations on the fluid part of a particle set shared by the solvers: health check, removal of
-// particles that left the domain, reordering by cell. Fluid row r ↔ particle first + r.
+// particles that left the domain or entered a sink, reordering by cell, inflow from emitters. Fluid
+// row r ↔ particle first + r.
 #pragma once
 
 #include <cmath>
 #include <cstdint>
 
 #include "fgn/config.hpp"
+#include "fgn/particles.hpp"
 #include "fgn/vec3.hpp"
 
 namespace fgn::detail {
@@ -35,6 +37,69 @@ struct KeepInsideOp {
   FGN_HD void operator()(std::uint32_t r) const {
     const Vec3 p = x[first + r];
     keep[r] = (p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y && p.z >= lo.z && p.z <= hi.z) ? 1u : 0u;
+  }
+};
+
+// keep[r] = 0 when fluid particle r is inside one of the sink boxes (closed), else 1.
+struct KeepOutsideSinksOp {
+  static constexpr int max_boxes = 4;
+  const Vec3* x;
+  std::uint32_t first;
+  Vec3 lo[max_boxes], hi[max_boxes];
+  int boxes;
+  std::uint32_t* keep;
+  FGN_HD void operator()(std::uint32_t r) const {
+    const Vec3 p = x[first + r];
+    std::uint32_t k = 1;
+    for (int b = 0; b < boxes; ++b)
+      if (p.x >= lo[b].x && p.x <= hi[b].x && p.y >= lo[b].y && p.y <= hi[b].y && p.z >= lo[b].z && p.z <= hi[b].z) k = 0;
+    keep[r] = k;
+  }
+};
+
+// New particle first + r of an emitter layer: at layer[r] + shift with velocity v, no pressure, ids
+// id0 + r.
+struct EmitOp {
+  const Vec3* layer;
+  Vec3 shift, v;
+  std::uint32_t first, id0;
+  Vec3* x;
+  Vec3* u;
+  float* p;
+  float* n;
+  std::uint32_t* id;
+  ParticleKind* kind;
+  FGN_HD void operator()(std::uint32_t r) const {
+    const std::uint32_t i = first + r;
+    x[i] = layer[r] + shift;
+    u[i] = v;
+    p[i] = 0.f;
+    n[i] = 0.f;
+    id[i] = id0 + r;
+    kind[i] = ParticleKind::fluid;
+  }
+};
+
+// The inflow buffer: fluid rows whose id lies in one of the recent emitter layers listed are moved
+// kinematically, to layer[id − id0] + shift at velocity v, so the newest layers push the inflow on
+// like a piston.
+struct ForceInflowOp {
+  static constexpr int max_layers = 16;
+  const std::uint32_t* id;
+  Vec3* x;
+  Vec3* u;
+  std::uint32_t first;
+  int layers;
+  std::uint32_t id0[max_layers], count[max_layers];
+  const Vec3* layer[max_layers];
+  Vec3 shift[max_layers], v[max_layers];
+  FGN_HD void operator()(std::uint32_t r) const {
+    const std::uint32_t i = first + r, k = id[i];
+    for (int l = 0; l < layers; ++l)
+      if (k - id0[l] < count[l]) {  // unsigned: id0 ≤ k < id0 + count
+        x[i] = layer[l][k - id0[l]] + shift[l];
+        u[i] = v[l];
+      }
   }
 };
 
