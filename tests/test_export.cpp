@@ -14,16 +14,10 @@
 #include "fgn/export.hpp"
 #include "fgn/trajectory.hpp"
 #include "test_fgn_util.hpp"
+#include "test_util.hpp"
 
 namespace fgn {
 namespace {
-
-std::string read_all(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 TrajectoryFrame sample_frame() {
   TrajectoryFrame f;
@@ -43,7 +37,7 @@ TEST(Export, PlyFrameHoldsEveryField) {
   const TrajectoryFrame f = sample_frame();
   const std::string path = test::temp_path("export_frame.ply");
   write_ply_frame(path, f);
-  const std::string s = read_all(path);
+  const std::string s = test::read_file(path);
   const std::size_t body = s.find("end_header\n");
   ASSERT_NE(body, std::string::npos);
   const std::string header = s.substr(0, body);

@@ -19,17 +19,11 @@
 #include "fgn/nn/model.hpp"
 #include "fgn/scene.hpp"
 #include "fgn/trajectory.hpp"
+#include "test_fgn_util.hpp"
 #include "test_util.hpp"
 
 namespace fgn {
 namespace {
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 // One random edit of a JSON text: cut a range, insert JSON punctuation, replace a number or string by
 // an odd value, or duplicate a piece.
@@ -79,7 +73,7 @@ TEST(Fuzz, SceneParserAcceptsOrRefusesEveryMutation) {
   std::mt19937 rng(20261215);
   int accepted = 0, refused = 0;
   for (const std::string& f : files) {
-    const std::string base = read_text(test::source_path(f));
+    const std::string base = test::read_file(test::source_path(f));
     ASSERT_FALSE(base.empty()) << f;
     for (int k = 0; k < 3000; ++k) {
       std::string text = base;
@@ -106,14 +100,10 @@ TEST(Fuzz, SceneParserAcceptsOrRefusesEveryMutation) {
 }
 
 TEST(Fuzz, ModelReaderRefusesEveryTruncation) {
-  nn::FgnModel m;
-  m.l0 = 0.05f;
-  m.dt = 0.002f;
-  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure})
-    m.slot(r) = nn::new_net(r, nn::default_config(r), nn::default_cutoff(r), 1);
+  const nn::FgnModel m = test::untrained_model(0.05f, 1);
   const std::string path = std::string(FGN_BINARY_DIR) + "/fuzz_model.h5";
   nn::save_model(path, m, true);
-  const std::string bytes = read_text(path);
+  const std::string bytes = test::read_file(path);
   ASSERT_GT(bytes.size(), 1000u);
   const std::string cut = std::string(FGN_BINARY_DIR) + "/fuzz_model_cut.h5";
   std::mt19937 rng(7);
@@ -142,7 +132,7 @@ int refusals_of_every_mutation(const std::string& file, const std::string& mutat
     const int rc = std::system(cmd.c_str());
     if (WIFEXITED(rc) && WEXITSTATUS(rc) == 3) break;
     if (!WIFEXITED(rc) || WEXITSTATUS(rc) != 0) {
-      ADD_FAILURE() << "the mutation tool failed at " << mutations << ": " << read_text(mutated + ".log");
+      ADD_FAILURE() << "the mutation tool failed at " << mutations << ": " << test::read_file(mutated + ".log");
       break;
     }
     try {
@@ -151,18 +141,14 @@ int refusals_of_every_mutation(const std::string& file, const std::string& mutat
       EXPECT_NE(std::string(e.what()).find(mutated), std::string::npos) << e.what();
       ++refused;
     } catch (const std::exception& e) {
-      ADD_FAILURE() << read_text(mutated + ".log") << ": not an fgn::Error: " << e.what();
+      ADD_FAILURE() << test::read_file(mutated + ".log") << ": not an fgn::Error: " << e.what();
     }
   }
   return refused;
 }
 
 TEST(Fuzz, ModelReaderSurvivesEveryFieldMutation) {
-  nn::FgnModel m;
-  m.l0 = 0.05f;
-  m.dt = 0.002f;
-  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure})
-    m.slot(r) = nn::new_net(r, nn::default_config(r), nn::default_cutoff(r), 1);
+  const nn::FgnModel m = test::untrained_model(0.05f, 1);
   const std::string path = std::string(FGN_BINARY_DIR) + "/fuzz_mutate_model.h5";
   nn::save_model(path, m, true);
   int mutations = 0;

@@ -29,6 +29,7 @@
 
 #include "fgn/error.hpp"
 #include "fgn/trajectory.hpp"
+#include "test_util.hpp"
 #include "tools/trajectory_fixture.hpp"
 
 extern char** environ;
@@ -266,11 +267,6 @@ class XmlParser {
   std::size_t pos_ = 0;
 };
 
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
-
 std::vector<std::uint64_t> numbers(const std::string& text) {
   std::vector<std::uint64_t> v;
   std::istringstream in(text);
@@ -280,7 +276,7 @@ std::vector<std::uint64_t> numbers(const std::string& text) {
 
 // Checks the sidecar against the trajectory; returns the number of time steps it lists.
 std::size_t check_xdmf(const std::string& h5_path, const TrajectoryReader& r) {
-  const XmlElement root = XmlParser(read_text(trajectory_xdmf_path(h5_path))).parse();
+  const XmlElement root = XmlParser(test::read_file(trajectory_xdmf_path(h5_path))).parse();
   EXPECT_EQ(root.name, "Xdmf");
   const XmlElement& temporal = root.one("Domain").one("Grid");
   EXPECT_EQ(temporal.attrs.at("CollectionType"), "Temporal");
@@ -880,10 +876,10 @@ TEST_F(Trajectory, XdmfSidecarListsExactlyTheFinishedFrames) {
   EXPECT_EQ(trajectory_xdmf_path("/a/b/run.h5"), "/a/b/run.xdmf");
 
   // The reader regenerates the writer's sidecar byte for byte.
-  const std::string written = read_text(trajectory_xdmf_path(path));
+  const std::string written = test::read_file(trajectory_xdmf_path(path));
   fs::remove(trajectory_xdmf_path(path));
   r.write_xdmf();
-  EXPECT_EQ(read_text(trajectory_xdmf_path(path)), written);
+  EXPECT_EQ(test::read_file(trajectory_xdmf_path(path)), written);
 
   // With the option off there is no sidecar until the reader writes one.
   TrajectoryWriterOptions no_xdmf;

@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <fstream>
+#include <sstream>
 #include <random>
 #include <string>
 #include <vector>
@@ -22,6 +24,14 @@ namespace fgn::test {
   } while (0)
 
 inline std::string source_path(const std::string& rel) { return std::string(FGN_SOURCE_DIR) + "/" + rel; }
+
+// The whole content of a file ("" when it cannot be read).
+inline std::string read_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
 
 inline std::vector<Vec3> random_points(std::size_t n, Vec3 lo, Vec3 hi, unsigned seed) {
   std::mt19937 rng(seed);
