@@ -615,4 +615,13 @@ Scene load_scene(const std::string& path) {
   return parse_scene(text.str(), path);
 }
 
+std::size_t emitted_in_steps(const Scene& scene, std::int64_t steps) {
+  std::size_t n = 0;
+  if (steps <= 0) return 0;
+  for (const Emitter& e : scene.emitters)
+    n += emitter_layer(e, scene.physics.l0).size() *
+         static_cast<std::size_t>(emitter_layers_by(e, scene.physics.l0, static_cast<double>(steps - 1) * scene.physics.dt));
+  return n;
+}
+
 }  // namespace fgn

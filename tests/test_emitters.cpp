@@ -102,6 +102,7 @@ TEST(Emitters, MpsFillsTheTankAndTheSinkDrains) {
   // the floor and spread into the sink.
   expect_counts_and_ids(s, scene, initial.size(), 300);
   EXPECT_EQ(s.last_stats().emitted, 12u * 50u);
+  EXPECT_EQ(emitted_in_steps(scene, 300), s.last_stats().emitted);  // what the memory check plans for
   EXPECT_GT(s.last_stats().drained, 0u);
   EXPECT_EQ(s.last_stats().drained, s.last_stats().removed);  // nothing left the domain
   const HostParticles h = s.particles().to_host();

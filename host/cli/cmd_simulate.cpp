@@ -20,6 +20,7 @@
 #include "fgn/checkpoint.hpp"
 #include "fgn/context.hpp"
 #include "fgn/error.hpp"
+#include "fgn/memory_estimate.hpp"
 #include "fgn/fgn_solver.hpp"
 #include "fgn/mps.hpp"
 #include "fgn/nn/model.hpp"
@@ -266,6 +267,10 @@ int run_simulation(const SimulateOptions& o) {
     identity.scene_file = o.scene;
     std::vector<std::string> scene_files{o.scene};
     if (scene.particles_file) scene_files.push_back(*scene.particles_file);
+    for (const FluidBlock& f : scene.fluid)
+      if (f.shape == FluidBlock::Shape::mesh) scene_files.push_back(f.mesh.file);
+    for (const Obstacle& ob : scene.obstacles)
+      if (ob.shape == Obstacle::Shape::mesh) scene_files.push_back(ob.mesh.file);
     identity.scene_hash = file_content_hash(scene_files);
     identity.model_file = model_path;
     if (!model_path.empty()) identity.model_hash = file_content_hash({model_path});
@@ -297,6 +302,13 @@ int run_simulation(const SimulateOptions& o) {
   const HostParticles initial = resuming ? HostParticles{} : build_particles(scene);
   const ParticleCounts counts = resuming ? resumed.state.particles.counts() : initial.counts();
   Context ctx(backend);
+  if (!scene.emitters.empty()) {
+    // The solver checks the memory of the state it starts from; the inflow grows it.
+    ParticleCounts at_end = counts;
+    at_end.fluid += emitted_in_steps(scene, scene.run.steps) - emitted_in_steps(scene, resuming ? resumed.state.step : 0);
+    require_device_memory(ctx, solver == "fgn" ? SolverKind::fgn : SolverKind::mps, at_end,
+                          o.scene + " (with the fluid its emitters let in by step " + std::to_string(scene.run.steps) + ")");
+  }
   std::unique_ptr<Runner> run;
   if (solver == "fgn") {
     const nn::FgnModel model = nn::load_model(model_path);

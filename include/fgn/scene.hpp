@@ -171,6 +171,9 @@ struct Scene {
   std::optional<std::string> particles_file;
 };
 
+// Fluid particles the scene's emitters let in over the first `steps` steps.
+std::size_t emitted_in_steps(const Scene& scene, std::int64_t steps);
+
 // Reads and validates a scene file. Errors (fgn::Error) name the file, the key path and the value.
 Scene load_scene(const std::string& path);
 // Parses and validates a scene from JSON text. `origin` names it in error messages, becomes
