@@ -6,7 +6,10 @@
 #include <cmath>
 #include <memory>
 #include <sstream>
+#include <unordered_set>
+#include <vector>
 
+#include "fgn/detail/runtime.hpp"
 #include "fgn/error.hpp"
 #include "fgn/evaluation.hpp"
 #include "fgn/fgn_solver.hpp"
@@ -29,12 +32,14 @@ std::string StressRun::verdict(const StressBounds& b) const {
   return s;
 }
 
-std::size_t fluid_outside_container(const Scene& scene, Span<const Vec3> x) {
+std::size_t fluid_outside_container(const Scene& scene, Span<const Vec3> x, const std::vector<char>* skip) {
   if (!scene.container.present) return 0;
   const float margin = 0.5f * scene.physics.l0;
   const Aabb& in = scene.container.interior;
   std::size_t n = 0;
-  for (const Vec3& p : x) {
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    if (skip && (*skip)[i]) continue;
+    const Vec3 p = x[i];
     const bool out = p.x < in.min.x - margin || p.x > in.max.x + margin || p.y < in.min.y - margin ||
                      p.y > in.max.y + margin || p.z < in.min.z - margin ||
                      (!scene.container.open_top && p.z > in.max.z + margin);
@@ -58,6 +63,25 @@ struct Observer {
   LatticeConstants lattice;
   float floor_z = 0;
   Vec3 g;
+  // Open-top containers: the ids of fluid particles seen above the walls' top (after any step).
+  std::unordered_set<std::uint32_t> over_top;
+
+  bool tracks_over_top() const { return scene.container.present && scene.container.open_top; }
+
+  // After every step: the fluid particles now above the walls' top.
+  void track(const ParticleSet& ps) {
+    if (!tracks_over_top()) return;
+    const std::size_t first = ps.fluid_begin(), n = ps.fluid_count();
+    std::vector<Vec3> x(n);
+    std::vector<std::uint32_t> id(n);
+    if (n > 0) {
+      detail::copy_bytes(x.data(), MemorySpace::host, ps.position.data() + first, ps.space(), n * sizeof(Vec3));
+      detail::copy_bytes(id.data(), MemorySpace::host, ps.id.data() + first, ps.space(), n * sizeof(std::uint32_t));
+    }
+    const float top = scene.container.interior.max.z + 0.5f * scene.physics.l0;
+    for (std::size_t i = 0; i < n; ++i)
+      if (x[i].z > top) over_top.insert(id[i]);
+  }
 
   StressCheck check(const ParticleSet& ps, std::int64_t step, double time, std::size_t removed,
                     std::size_t emitted) const {
@@ -73,7 +97,14 @@ struct Observer {
     std::vector<Vec3> u(h.velocity.begin() + static_cast<std::ptrdiff_t>(first), h.velocity.end());
     const Span<const Vec3> xs(x.data(), x.size()), us(u.data(), u.size());
     c.energy = fluid_energy(g, xs, us);
-    c.outside = fluid_outside_container(scene, xs);
+    std::vector<char> went_over(x.size(), 0);
+    if (tracks_over_top()) {
+      std::vector<std::uint32_t> id(h.size());
+      ps.id.copy_to_host(id.data());
+      for (std::size_t i = 0; i < x.size(); ++i) went_over[i] = over_top.count(id[first + i]) ? 1 : 0;
+    }
+    c.outside = fluid_outside_container(scene, xs, &went_over);
+    c.over_top = fluid_outside_container(scene, xs) - c.outside;
     for (const Vec3& v : u) c.max_speed = std::max(c.max_speed, static_cast<double>(norm(v)));
     HostParticles boundary;
     for (std::size_t i = 0; i < first; ++i) boundary.push_back(h.position[i], h.velocity[i], h.kind[i]);
@@ -85,7 +116,7 @@ struct Observer {
 };
 
 template <class Solver>
-void roll(Solver& solver, const Observer& obs, std::int64_t steps, std::int64_t check_every, StressRun& run) {
+void roll(Solver& solver, Observer& obs, std::int64_t steps, std::int64_t check_every, StressRun& run) {
   const auto take = [&] {
     const StressCheck c = obs.check(solver.particles(), solver.steps_taken(), solver.time(), solver.last_stats().removed,
                                     solver.last_stats().emitted);
@@ -104,6 +135,7 @@ void roll(Solver& solver, const Observer& obs, std::int64_t steps, std::int64_t 
     }
     seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     ++run.steps_done;
+    obs.track(solver.particles());
     if ((s + 1) % check_every == 0 || s + 1 == steps) take();
   }
   run.seconds = seconds;
@@ -148,6 +180,7 @@ StressRun stress_rollout(Context& ctx, const Scene& scene, const StressSolver& s
   const double scale = std::max(1e-12, g * std::max(mean_height, 0.5 * initial.counts().fluid * scene.physics.l0));
   for (const StressCheck& c : run.checks) {
     run.max_outside = std::max(run.max_outside, c.outside);
+    run.max_over_top = std::max(run.max_over_top, c.over_top);
     run.max_speed = std::max(run.max_speed, c.max_speed);
     run.max_interior_density_deviation = std::max(run.max_interior_density_deviation, c.interior_density_deviation);
     if (c.fluid + c.removed != run.fluid_initial + c.emitted) run.count_conserved = false;

@@ -83,6 +83,22 @@ TEST(Stress, ParticlesBeyondAWallAndEnergyAreMeasured) {
                    20.0 + 12.5);
 }
 
+TEST(Stress, ASplashOverAnOpenTopIsNotALeak) {
+  // A 2 x 2 x 2 blob thrown up and sideways from the top of the tank's right end: it clears the walls
+  // (x 0.725 … 0.925 up to z = 0.625) and falls beside the tank, inside the domain for a while.
+  Scene s = tank();
+  s.fluid[0].box = {{0.575f, 0.125f, 0.525f}, {0.675f, 0.225f, 0.625f}};
+  VelocitySpec v;
+  v.value = {0.6f, 0.f, 3.f};
+  s.fluid[0].velocity = v;
+  Context ctx(Backend::cpu);
+  const StressRun r = stress_rollout(ctx, s, StressSolver{}, 400, 10);
+  EXPECT_TRUE(r.stable) << r.failure;
+  EXPECT_GT(r.max_over_top, 0u);
+  EXPECT_EQ(r.max_outside, 0u);
+  EXPECT_TRUE(r.count_conserved);
+}
+
 TEST(Stress, HardCasesEndInAResultNotACrash) {
   Context ctx(Backend::cpu);
   const auto cases = hard_cases(tank(), true);

@@ -53,7 +53,7 @@ nlohmann::json run_json(const StressRun& r, const StressBounds& b) {
   nlohmann::json checks = nlohmann::json::array();
   for (const StressCheck& c : r.checks)
     checks.push_back({{"step", c.step}, {"time", c.time}, {"fluid", c.fluid}, {"removed", c.removed},
-                      {"outside", c.outside}, {"max_speed", c.max_speed}, {"energy", c.energy},
+                      {"outside", c.outside}, {"over_top", c.over_top}, {"max_speed", c.max_speed}, {"energy", c.energy},
                       {"interior_density_deviation", c.interior_density_deviation}});
   return {{"scene", r.scene},
           {"solver", r.solver},
@@ -67,6 +67,7 @@ nlohmann::json run_json(const StressRun& r, const StressBounds& b) {
           {"fluid_final", r.fluid_final},
           {"removed", r.removed},
           {"max_outside", r.max_outside},
+          {"max_over_top", r.max_over_top},
           {"max_speed", r.max_speed},
           {"energy_growth", r.energy_growth},
           {"max_interior_density_deviation", r.max_interior_density_deviation},
@@ -76,8 +77,8 @@ nlohmann::json run_json(const StressRun& r, const StressBounds& b) {
 }
 
 std::string table_header() {
-  return "| scene | solver | dt [ms] | steps | fluid (start → end, removed) | through walls | max speed [m/s] | energy growth | "
-         "bulk density dev. (max) | ms/step | result |\n|---|---|---|---|---|---|---|---|---|---|---|\n";
+  return "| scene | solver | dt [ms] | steps | fluid (start → end, removed) | through walls | over the top | max speed [m/s] | "
+         "energy growth | bulk density dev. (max) | ms/step | result |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
 }
 
 std::string table_row(const StressRun& r, const StressBounds& b) {
@@ -86,7 +87,8 @@ std::string table_row(const StressRun& r, const StressBounds& b) {
   if (!r.stable) result += " (" + r.failure + ")";
   return "| " + r.scene + " | " + r.solver + " | " + num(1e3 * r.dt) + " | " + steps + " | " +
          std::to_string(r.fluid_initial) + " → " + std::to_string(r.fluid_final) + ", " + std::to_string(r.removed) +
-         " | " + std::to_string(r.max_outside) + " | " + num(r.max_speed) + " | " + num(r.energy_growth, "%.4f") + " | " +
+         " | " + std::to_string(r.max_outside) + " | " + std::to_string(r.max_over_top) + " | " + num(r.max_speed) + " | " +
+         num(r.energy_growth, "%.4f") + " | " +
          num(r.max_interior_density_deviation, "%.4f") + " | " +
          num(r.steps_done ? 1e3 * r.seconds / static_cast<double>(r.steps_done) : 0.0) + " | " + result + " |\n";
 }
@@ -103,6 +105,8 @@ void run(const StressOptions& o) {
   const Backend backend = resolve_backend(o.backend);
   Context ctx(backend);
   const std::string model_path = o.model.empty() ? std::string(source_dir()) + "/models/fgn_default.h5" : o.model;
+  // The report names the shipped model by its repository path (reports are kept in the repository).
+  const std::string model_name = o.model.empty() ? "models/fgn_default.h5 (shipped)" : o.model;
   std::optional<nn::FgnModel> model;
   if (o.solver != "mps") {
     FGN_EXPECTS(std::filesystem::exists(model_path), "fgn stress: the FGN model ", model_path, " does not exist");
@@ -123,12 +127,14 @@ void run(const StressOptions& o) {
                            {"quick", o.quick}, {"bounds", {{"energy_growth", bounds.energy_growth},
                                                            {"interior_density_deviation", bounds.interior_density_deviation}}}};
   std::string md = "# fgn stress\n\n- device: " + device_description(backend) + "\n- commit " + git_commit() + ", " +
-                   build_type() + " build, " + utc_timestamp() + "\n- model (FGN): " + model_path +
+                   build_type() + " build, " + utc_timestamp() + "\n- model (FGN): " + model_name +
                    "\n- pass: stable (no non-finite value, no particle faster than solver.max_speed), no fluid particle "
-                   "beyond a container wall (more than l0/2 outside its interior), fluid + removed = initial fluid, "
+                   "beyond a container wall (more than l0/2 outside its interior) that had not been above the walls' top of an "
+                   "open container (those splashed over the walls: 'over the top', tracked every step, not a failure), "
+                   "fluid + removed = initial fluid + emitted, "
                    "energy growth ≤ " + num(bounds.energy_growth) + " (fluid energy per unit mass Σ(½|u|² − g·x) above "
                    "its start, as a fraction of N |g| h̄, h̄ the mean initial height above the floor; compared while "
-                   "no particle has been removed), bulk density deviation ≤ " + num(bounds.interior_density_deviation) +
+                   "no particle has been removed or let in), bulk density deviation ≤ " + num(bounds.interior_density_deviation) +
                    " (mean |n/n0 − 1| over fluid with n ≥ β n0, every check)\n\n";
   const auto save = [&] {
     write_text_atomically(std::filesystem::path(o.out) / "stress.json", report.dump(1) + "\n");
@@ -156,7 +162,7 @@ void run(const StressOptions& o) {
     for (const Scene& sc : scenes)
       for (const StressSolver& s : solvers) {
         if (!runs_here(s, sc)) {
-          md += "| " + sc.name + " | FGN | | | | | | | | | not run: the model is for l0 = " + num(model->l0) + " m |\n";
+          md += "| " + sc.name + " | FGN | | | | | | | | | | not run: the model is for l0 = " + num(model->l0) + " m |\n";
           continue;
         }
         log("long rollout, " + sc.name + ", " + (s.type == SolverSettings::Type::fgn ? "FGN" : "MPS"));

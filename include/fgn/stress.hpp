@@ -40,6 +40,9 @@ struct StressCheck {  // one check of a rollout
   double time = 0;
   std::size_t fluid = 0, removed = 0, emitted = 0;  // removed: left the domain or drained by sinks
   std::size_t outside = 0;        // fluid particles outside the container's interior (through a wall)
+  // Of the particles outside an open-top container, those that had been above the walls' top since
+  // the start (splashed over the walls, not through them; tracked every step); not in `outside`.
+  std::size_t over_top = 0;
   double max_speed = 0;           // m/s
   double energy = 0;              // J/kg summed over fluid particles
   double interior_density_deviation = 0;
@@ -54,6 +57,7 @@ struct StressRun {
   std::string failure;            // the SimulationError's message
   std::size_t fluid_initial = 0, fluid_final = 0, removed = 0;
   std::size_t max_outside = 0;    // worst check
+  std::size_t max_over_top = 0;   // worst check (splashes over an open top; not a failure)
   double max_speed = 0;
   double energy_growth = 0;       // max over checks of (E − E0) / (N |g| h̄)
   double max_interior_density_deviation = 0;
@@ -65,8 +69,8 @@ struct StressRun {
 };
 
 // Fluid particles more than l0/2 outside the container's interior (through a wall; the open top does
-// not count); 0 for a scene without a container.
-std::size_t fluid_outside_container(const Scene& scene, Span<const Vec3> x);
+// not count); 0 for a scene without a container. With `skip`, particle i is left out where skip[i].
+std::size_t fluid_outside_container(const Scene& scene, Span<const Vec3> x, const std::vector<char>* skip = nullptr);
 // Σ_i (½|u_i|² − g·x_i) over the particles, J/kg.
 double fluid_energy(const Vec3& gravity, Span<const Vec3> x, Span<const Vec3> u);
 
