@@ -6,12 +6,11 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <filesystem>
-#include <fstream>
 #include <limits>
 #include <string>
 #include <vector>
 
+#include "atomic_file.hpp"
 #include "fgn/context.hpp"
 #include "fgn/error.hpp"
 #include "fgn/neighbor_search.hpp"
@@ -25,20 +24,6 @@ constexpr double nan = std::numeric_limits<double>::quiet_NaN();
 template <typename T>
 void put(std::string& s, T v) {
   s.append(reinterpret_cast<const char*>(&v), sizeof v);
-}
-
-void write_atomically(const std::string& path, const std::string& bytes) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    FGN_EXPECTS(static_cast<bool>(f), "cannot write ", tmp);
-    f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    f.flush();
-    FGN_EXPECTS(static_cast<bool>(f), "cannot write ", tmp, " (disk full?)");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  FGN_EXPECTS(!ec, "cannot rename ", tmp, " to ", path, " (", ec.message(), ")");
 }
 
 bool parse_numbers(const std::string& text, std::size_t count, std::vector<double>& out) {
@@ -72,7 +57,7 @@ void write_ply_frame(const std::string& path, const TrajectoryFrame& f) {
       put(s, v);
     put(s, f.id[i]);
   }
-  write_atomically(path, s);
+  write_file_atomically(path, s);
 }
 
 void write_ply_boundary(const std::string& path, const HostParticles& b) {
@@ -88,7 +73,7 @@ void write_ply_boundary(const std::string& path, const HostParticles& b) {
     put(s, b.position[i].z);
     put(s, static_cast<std::uint8_t>(b.kind[i] == ParticleKind::wall ? 2 : 3));
   }
-  write_atomically(path, s);
+  write_file_atomically(path, s);
 }
 
 Gauge parse_gauge(const std::string& spec) {

@@ -118,9 +118,7 @@ struct FgnSolver::Impl {
         book(context, ps),
         steps(start_step) {
     book.set_removed(removed);
-    // New particles take the ids after the initial state's (a resumed run builds that state again).
-    book.set_sources(scene, start_step == 0 || scene.emitters.empty() ? ps.size() : build_particles(scene).size(),
-                     start_step);
+    book.set_sources(scene, start_step);
     stats.step = steps;
     stats.removed = removed;
     const auto nb = static_cast<std::uint32_t>(ps.boundary_count());
@@ -230,7 +228,7 @@ struct FgnSolver::Impl {
 FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& model,
                      const std::string& model_path, const LatticeConstants* lattice) {
   nn::check_model_for_scene(model, model_path, scene);
-  require_device_memory(ctx, SolverKind::fgn, initial.counts(), scene.source.empty() ? scene.name : scene.source);
+  require_device_memory(ctx, SolverKind::fgn, scene, initial.counts(), 0);
   impl_ = std::make_unique<Impl>(ctx, scene, ParticleSet(initial, ctx.space()), model,
                                  lattice ? *lattice
                                          : initial_lattice_constants(initial, scene.physics.l0,
@@ -243,8 +241,7 @@ FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const SolverState& state,
                      const std::string& model_path) {
   nn::check_model_for_scene(model, model_path, scene);
   check_solver_state(state, "FGN solver state");
-  require_device_memory(ctx, SolverKind::fgn, state.particles.counts(),
-                        scene.source.empty() ? scene.name : scene.source);
+  require_device_memory(ctx, SolverKind::fgn, scene, state.particles.counts(), state.step);
   impl_ = std::make_unique<Impl>(ctx, scene, particle_set_from(state, ctx.space()), model, state.lattice,
                                  state.domain, state.step, state.removed);
 }

@@ -94,7 +94,7 @@ void FluidBookkeeping::remove_outside(const Aabb& domain) {
   removed_ += remove_unkept(detail::KeepInsideOp{nullptr, 0, domain.min, domain.max, nullptr});
 }
 
-void FluidBookkeeping::set_sources(const Scene& scene, std::size_t id_base, std::int64_t steps_taken) {
+void FluidBookkeeping::set_sources(const Scene& scene, std::int64_t steps_taken) {
   FGN_EXPECTS(scene.sinks.size() <= detail::KeepOutsideSinksOp::max_boxes, "at most ",
               detail::KeepOutsideSinksOp::max_boxes, " sinks");
   FGN_EXPECTS(scene.emitters.size() * inflow_buffer_layers <= detail::ForceInflowOp::max_layers, "at most ",
@@ -104,7 +104,8 @@ void FluidBookkeeping::set_sources(const Scene& scene, std::size_t id_base, std:
   dt_ = scene.physics.dt;
   sources_.clear();
   emitted_ = 0;
-  next_id_ = id_base;
+  if (scene.emitters.empty()) return;
+  next_id_ = steps_taken == 0 ? ps_.size() : build_particles(scene).size();
   for (const Emitter& e : scene.emitters) {
     Source s{e, Buffer<Vec3>(ctx_.space()), 0, {}};
     const std::vector<Vec3> layer = emitter_layer(e, l0_);
@@ -113,7 +114,7 @@ void FluidBookkeeping::set_sources(const Scene& scene, std::size_t id_base, std:
     sources_.push_back(std::move(s));
   }
   // A resumed run replays the schedule of the steps before it (ids and the inflow buffer).
-  for (std::int64_t step = 0; step < steps_taken && !sources_.empty(); ++step) emit_due(step, false);
+  for (std::int64_t step = 0; step < steps_taken; ++step) emit_due(step, false);
   ctx_.synchronize();
 }
 

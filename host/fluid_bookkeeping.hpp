@@ -24,10 +24,10 @@ class FluidBookkeeping {
 
   FluidBookkeeping(Context& ctx, ParticleSet& ps);
 
-  // The scene's emitters and sinks. `id_base`: the particle count of the run's initial state (new
-  // particles take the ids after it); `steps_taken`: where the run starts (a resumed run has let out
-  // the layers due before it).
-  void set_sources(const Scene& scene, std::size_t id_base, std::int64_t steps_taken);
+  // The scene's emitters and sinks, for a run that starts after `steps_taken` steps (a resumed run
+  // has let out the layers due before it). New particles take the ids after the initial state's: the
+  // particle set's own count at step 0, the scene's built particles for a resumed run.
+  void set_sources(const Scene& scene, std::int64_t steps_taken);
 
   // Before step `steps` (0-based): removal and reordering when due, the emitters' layers due by
   // the step's start time, the inflow buffer (the newest inflow_buffer_layers layers of each emitter

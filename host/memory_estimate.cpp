@@ -47,11 +47,17 @@ void require_memory(const MemoryEstimate& e, std::size_t free_bytes, std::size_t
       "; use a coarser or smaller scene, or the CPU backend (--backend cpu)"));
 }
 
-void require_device_memory(const Context& ctx, SolverKind solver, const ParticleCounts& counts, const std::string& what) {
+void require_device_memory(const Context& ctx, SolverKind solver, const Scene& scene, const ParticleCounts& counts,
+                           std::int64_t start_step) {
   if (ctx.backend() != Backend::cuda) return;
+  ParticleCounts at_end = counts;
+  at_end.fluid += emitted_in_steps(scene, scene.run.steps) - emitted_in_steps(scene, start_step);
+  std::string what = scene.source.empty() ? scene.name : scene.source;
+  if (at_end.fluid > counts.fluid)
+    what += detail::concat(" (with the fluid its emitters let in by step ", scene.run.steps, ")");
   std::size_t free_bytes = 0, total_bytes = 0;
   detail::cuda::memory_info(free_bytes, total_bytes);
-  require_memory(estimate_memory(solver, counts), free_bytes, total_bytes, what);
+  require_memory(estimate_memory(solver, at_end), free_bytes, total_bytes, what);
 }
 
 }  // namespace fgn

@@ -399,6 +399,23 @@ double distance2_to_triangle(const Point3d& p, const Point3d& a, const Point3d& 
   return d2({a[0] + ab[0] * v + ac[0] * w, a[1] + ab[1] * v + ac[1] * w, a[2] + ab[2] * v + ac[2] * w});
 }
 
+// Axis-aligned bounds.
+struct Box {
+  Point3d lo, hi;
+  explicit Box(const Point3d& p) : lo(p), hi(p) {}
+  void grow(const Point3d& p) {
+    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
+  }
+  void grow(const Box& b) { grow(b.lo), grow(b.hi); }
+};
+
+Box triangle_box(const TriangleMesh& m, const std::array<std::uint32_t, 3>& t) {
+  Box b(m.vertices[t[0]]);
+  b.grow(m.vertices[t[1]]);
+  b.grow(m.vertices[t[2]]);
+  return b;
+}
+
 struct PointHash {
   std::size_t operator()(const Point3d& p) const {
     std::size_t h = 1469598103934665603ull;
@@ -434,10 +451,9 @@ void check_closed_mesh(const TriangleMesh& mesh, const std::string& what) {
     for (double& c : p) c = c == 0 ? 0.0 : c;
     id[v] = ids.emplace(p, static_cast<std::uint32_t>(ids.size())).first->second;
   }
-  Point3d lo = mesh.vertices[0], hi = lo;
-  for (const Point3d& p : mesh.vertices)
-    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
-  const double size = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
+  Box bounds(mesh.vertices[0]);
+  for (const Point3d& p : mesh.vertices) bounds.grow(p);
+  const double size = std::max({bounds.hi[0] - bounds.lo[0], bounds.hi[1] - bounds.lo[1], bounds.hi[2] - bounds.lo[2]});
   std::unordered_map<std::uint64_t, int> edges;
   for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
     const auto& tri = mesh.triangles[t];
@@ -491,10 +507,13 @@ TriangleMesh transformed(const TriangleMesh& mesh, const MeshTransform& t) {
 MeshVolume::MeshVolume(TriangleMesh mesh, double max_distance) : mesh_(std::move(mesh)), max_distance_(max_distance) {
   FGN_EXPECTS(!mesh_.triangles.empty(), "MeshVolume: the mesh has no triangles");
   FGN_EXPECTS(max_distance > 0 && std::isfinite(max_distance), "MeshVolume: max_distance must be positive");
-  lo_ = hi_ = mesh_.vertices[mesh_.triangles[0][0]];
-  for (const auto& tri : mesh_.triangles)
-    for (std::uint32_t v : tri)
-      for (int a = 0; a < 3; ++a) lo_[a] = std::min(lo_[a], mesh_.vertices[v][a]), hi_[a] = std::max(hi_[a], mesh_.vertices[v][a]);
+  std::vector<Box> boxes;  // of the triangles
+  boxes.reserve(mesh_.triangles.size());
+  for (const auto& tri : mesh_.triangles) boxes.push_back(triangle_box(mesh_, tri));
+  Box bounds = boxes[0];
+  for (const Box& b : boxes) bounds.grow(b);
+  lo_ = bounds.lo;
+  hi_ = bounds.hi;
   const double size = std::max({hi_[0] - lo_[0], hi_[1] - lo_[1], hi_[2] - lo_[2], 1e-30});
   FGN_EXPECTS(std::isfinite(size) && size < 1e12, "the mesh's extent (", size, " m) is not a scene's size");
   ray_dy_ = 1e-7 * size;
@@ -518,21 +537,15 @@ MeshVolume::MeshVolume(TriangleMesh mesh, double max_distance) : mesh_(std::move
     return static_cast<std::int64_t>(std::floor((v - lo_[a] + cell_) / cell_));
   };
   double entries = 0;
-  for (const auto& tri : mesh_.triangles) {
+  for (const Box& b : boxes) {
     double cells = 1;
-    for (int a = 0; a < 3; ++a) {
-      double tlo = mesh_.vertices[tri[0]][a], thi = tlo;
-      for (std::uint32_t v : tri) tlo = std::min(tlo, mesh_.vertices[v][a]), thi = std::max(thi, mesh_.vertices[v][a]);
-      cells *= static_cast<double>(cell_of(thi, a) - cell_of(tlo, a) + 1);
-    }
+    for (int a = 0; a < 3; ++a) cells *= static_cast<double>(cell_of(b.hi[a], a) - cell_of(b.lo[a], a) + 1);
     entries += cells;
   }
   FGN_EXPECTS(entries < 134217728.0, "the mesh's ", mesh_.triangles.size(), " triangles would fill ", entries,
               " cells of the distance grid (more than 2^27); is the mesh's scale right?");
   for (std::uint32_t t = 0; t < mesh_.triangles.size(); ++t) {
-    Point3d tlo = mesh_.vertices[mesh_.triangles[t][0]], thi = tlo;
-    for (std::uint32_t v : mesh_.triangles[t])
-      for (int a = 0; a < 3; ++a) tlo[a] = std::min(tlo[a], mesh_.vertices[v][a]), thi[a] = std::max(thi[a], mesh_.vertices[v][a]);
+    const Point3d &tlo = boxes[t].lo, &thi = boxes[t].hi;
     for (int j = bin(tlo[1], lo_[1], cy_, ny_); j <= bin(thi[1], lo_[1], cy_, ny_); ++j)
       for (int k = bin(tlo[2], lo_[2], cz_, nz_); k <= bin(thi[2], lo_[2], cz_, nz_); ++k)
         yz_bins_[static_cast<std::size_t>(j) * nz_ + k].push_back(t);

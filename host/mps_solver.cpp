@@ -120,9 +120,7 @@ struct MpsSolver::Impl {
     FGN_EXPECTS(settings.re_number_density <= settings.re_laplacian,
                 "solver.mps.re_number_density must not exceed solver.mps.re_laplacian");
     book.set_removed(removed);
-    // New particles take the ids after the initial state's (a resumed run builds that state again).
-    book.set_sources(scene, start_step == 0 || scene.emitters.empty() ? ps.size() : build_particles(scene).size(),
-                     start_step);
+    book.set_sources(scene, start_step);
     stats.step = steps;
     stats.removed = removed;
 
@@ -257,7 +255,7 @@ struct MpsSolver::Impl {
 };
 
 MpsSolver::MpsSolver(Context& ctx, const Scene& scene, const HostParticles& initial) {
-  require_device_memory(ctx, SolverKind::mps, initial.counts(), scene.source.empty() ? scene.name : scene.source);
+  require_device_memory(ctx, SolverKind::mps, scene, initial.counts(), 0);
   impl_ = std::make_unique<Impl>(ctx, scene, ParticleSet(initial, ctx.space()),
                                  initial_lattice_constants(initial, scene.physics.l0, scene.solver.mps.re_number_density,
                                                            scene.solver.mps.re_laplacian),
@@ -266,8 +264,7 @@ MpsSolver::MpsSolver(Context& ctx, const Scene& scene, const HostParticles& init
 
 MpsSolver::MpsSolver(Context& ctx, const Scene& scene, const SolverState& state) {
   check_solver_state(state, "MPS solver state");
-  require_device_memory(ctx, SolverKind::mps, state.particles.counts(),
-                        scene.source.empty() ? scene.name : scene.source);
+  require_device_memory(ctx, SolverKind::mps, scene, state.particles.counts(), state.step);
   impl_ = std::make_unique<Impl>(ctx, scene, particle_set_from(state, ctx.space()), state.lattice, state.domain,
                                  state.step, state.removed);
 }

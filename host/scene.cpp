@@ -406,6 +406,13 @@ SolverSettings read_solver(const Node& n) {
   return s;
 }
 
+// A file named in a scene, relative to the scene file's folder (so a scene can be run from any
+// working directory), as a path usable from the working directory.
+std::string beside_scene(const std::string& origin, const std::string& file) {
+  const std::filesystem::path p(file);
+  return (p.is_absolute() ? p : (std::filesystem::path(origin).parent_path() / p).lexically_normal()).string();
+}
+
 template <class T, class Read>
 std::vector<T> read_list(const Node& n, Read&& read) {
   if (!n.value().is_array()) n.fail_value("expected an array");
@@ -521,8 +528,7 @@ Scene parse_scene(const std::string& json_text, const std::string& origin) {
   }
   // Mesh files are relative to the scene file's folder, like particles_file, and must exist.
   const auto resolve_mesh = [&](MeshSpec& m, const Node& n) {
-    const std::filesystem::path p(m.file);
-    m.file = (p.is_absolute() ? p : (std::filesystem::path(origin).parent_path() / p).lexically_normal()).string();
+    m.file = beside_scene(origin, m.file);
     std::error_code ec;
     if (!std::filesystem::is_regular_file(m.file, ec)) n["mesh"].fail_value("no such mesh file (" + m.file + ")");
   };
@@ -534,9 +540,7 @@ Scene parse_scene(const std::string& json_text, const std::string& origin) {
     const Node n = root["particles_file"];
     const std::string file = read_string(n);
     if (file.empty()) n.fail_value("must not be empty");
-    // Relative to the scene file's folder, so a scene can be run from any working directory.
-    const std::filesystem::path p(file);
-    s.particles_file = (p.is_absolute() ? p : (std::filesystem::path(origin).parent_path() / p).lexically_normal()).string();
+    s.particles_file = beside_scene(origin, file);
     // Geometry keys would be silently ignored next to a particle file: refuse them instead.
     for (const char* key : {"lattice_origin", "container", "fluid", "obstacles", "initial_velocity"})
       if (root.has(key)) root[key].fail("cannot be combined with particles_file (the particles come from the file)");

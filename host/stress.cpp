@@ -32,19 +32,20 @@ std::string StressRun::verdict(const StressBounds& b) const {
   return s;
 }
 
-std::size_t fluid_outside_container(const Scene& scene, Span<const Vec3> x, const std::vector<char>* skip) {
-  if (!scene.container.present) return 0;
+namespace {
+// More than l0/2 outside the container's interior (the open top does not count).
+bool outside_container(const Scene& scene, Vec3 p) {
   const float margin = 0.5f * scene.physics.l0;
   const Aabb& in = scene.container.interior;
+  return p.x < in.min.x - margin || p.x > in.max.x + margin || p.y < in.min.y - margin || p.y > in.max.y + margin ||
+         p.z < in.min.z - margin || (!scene.container.open_top && p.z > in.max.z + margin);
+}
+}  // namespace
+
+std::size_t fluid_outside_container(const Scene& scene, Span<const Vec3> x) {
+  if (!scene.container.present) return 0;
   std::size_t n = 0;
-  for (std::size_t i = 0; i < x.size(); ++i) {
-    if (skip && (*skip)[i]) continue;
-    const Vec3 p = x[i];
-    const bool out = p.x < in.min.x - margin || p.x > in.max.x + margin || p.y < in.min.y - margin ||
-                     p.y > in.max.y + margin || p.z < in.min.z - margin ||
-                     (!scene.container.open_top && p.z > in.max.z + margin);
-    if (out) ++n;
-  }
+  for (const Vec3& p : x) n += outside_container(scene, p) ? 1 : 0;
   return n;
 }
 
@@ -97,14 +98,22 @@ struct Observer {
     std::vector<Vec3> u(h.velocity.begin() + static_cast<std::ptrdiff_t>(first), h.velocity.end());
     const Span<const Vec3> xs(x.data(), x.size()), us(u.data(), u.size());
     c.energy = fluid_energy(g, xs, us);
-    std::vector<char> went_over(x.size(), 0);
-    if (tracks_over_top()) {
-      std::vector<std::uint32_t> id(h.size());
-      ps.id.copy_to_host(id.data());
-      for (std::size_t i = 0; i < x.size(); ++i) went_over[i] = over_top.count(id[first + i]) ? 1 : 0;
+    if (scene.container.present) {
+      std::vector<std::uint32_t> id;
+      if (tracks_over_top()) {
+        id.resize(h.size());
+        ps.id.copy_to_host(id.data());
+      }
+      // Outside the walls: over the top when the particle was seen above them, else through them.
+      for (std::size_t i = 0; i < x.size(); ++i) {
+        if (!outside_container(scene, x[i])) continue;
+        if (!id.empty() && over_top.count(id[first + i])) {
+          ++c.over_top;
+        } else {
+          ++c.outside;
+        }
+      }
     }
-    c.outside = fluid_outside_container(scene, xs, &went_over);
-    c.over_top = fluid_outside_container(scene, xs) - c.outside;
     for (const Vec3& v : u) c.max_speed = std::max(c.max_speed, static_cast<double>(norm(v)));
     HostParticles boundary;
     for (std::size_t i = 0; i < first; ++i) boundary.push_back(h.position[i], h.velocity[i], h.kind[i]);
@@ -154,7 +163,7 @@ StressRun stress_rollout(Context& ctx, const Scene& scene, const StressSolver& s
   run.dt = scene.physics.dt;
   run.steps_planned = steps;
   run.fluid_initial = initial.counts().fluid;
-  Observer obs{scene, {}, 0.f, scene.physics.gravity};
+  Observer obs{scene, {}, 0.f, scene.physics.gravity, {}};
   Vec3 lo, hi;
   initial.bounds(lo, hi);
   obs.floor_z = scene.container.present ? scene.container.interior.min.z : lo.z;

@@ -95,7 +95,7 @@ TEST(MemoryEstimate, RefusesARunThatDoesNotFitWithTheNumbers) {
   }
   // The CPU backend has no device memory to check.
   Context cpu(Backend::cpu);
-  EXPECT_NO_THROW(require_device_memory(cpu, SolverKind::fgn, c, "big.json"));
+  EXPECT_NO_THROW(require_device_memory(cpu, SolverKind::fgn, Scene{}, c, 0));
 }
 
 }  // namespace

@@ -9,8 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "atomic_file.hpp"
 #include "cli/commands.hpp"
-#include "cli/output_file.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/build_info.hpp"
 #include "fgn/error.hpp"
@@ -86,8 +86,8 @@ void run(const BenchOptions& o) {
     md += "## " + r.name + "\n\n";
     for (const auto& t : r.tables) md += t.markdown() + "\n";
     for (const auto& p : r.plots) md += "![" + r.name + "](" + p + ")\n\n";
-    write_text_atomically(std::filesystem::path(o.out) / "results.json", report.dump(2) + "\n");
-    write_text_atomically(std::filesystem::path(o.out) / "results.md", md);
+    write_file_atomically(std::filesystem::path(o.out) / "results.json", report.dump(2) + "\n");
+    write_file_atomically(std::filesystem::path(o.out) / "results.md", md);
     if (!o.quiet) {
       for (const auto& t : r.tables) std::cout << t.markdown() << "\n";
       std::cout.flush();

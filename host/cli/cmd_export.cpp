@@ -7,9 +7,9 @@
 #include <string>
 #include <vector>
 
+#include "atomic_file.hpp"
 #include "cli/commands.hpp"
 #include "cli/frame_selection.hpp"
-#include "cli/output_file.hpp"
 #include "fgn/error.hpp"
 #include "fgn/export.hpp"
 #include "fgn/trajectory.hpp"
@@ -69,7 +69,7 @@ void run_export_gauges(const ExportCommand& c) {
     csv += "\n";
   }
   const std::string out = c.out.empty() ? std::filesystem::path(c.run).stem().string() + "_gauges.csv" : c.out;
-  write_text_atomically(out, csv);
+  write_file_atomically(out, csv);
   std::printf("%s\n", out.c_str());
 }
 

@@ -20,7 +20,6 @@
 #include "fgn/checkpoint.hpp"
 #include "fgn/context.hpp"
 #include "fgn/error.hpp"
-#include "fgn/memory_estimate.hpp"
 #include "fgn/fgn_solver.hpp"
 #include "fgn/mps.hpp"
 #include "fgn/nn/model.hpp"
@@ -302,13 +301,6 @@ int run_simulation(const SimulateOptions& o) {
   const HostParticles initial = resuming ? HostParticles{} : build_particles(scene);
   const ParticleCounts counts = resuming ? resumed.state.particles.counts() : initial.counts();
   Context ctx(backend);
-  if (!scene.emitters.empty()) {
-    // The solver checks the memory of the state it starts from; the inflow grows it.
-    ParticleCounts at_end = counts;
-    at_end.fluid += emitted_in_steps(scene, scene.run.steps) - emitted_in_steps(scene, resuming ? resumed.state.step : 0);
-    require_device_memory(ctx, solver == "fgn" ? SolverKind::fgn : SolverKind::mps, at_end,
-                          o.scene + " (with the fluid its emitters let in by step " + std::to_string(scene.run.steps) + ")");
-  }
   std::unique_ptr<Runner> run;
   if (solver == "fgn") {
     const nn::FgnModel model = nn::load_model(model_path);

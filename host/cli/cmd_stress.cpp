@@ -11,8 +11,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "atomic_file.hpp"
 #include "cli/commands.hpp"
-#include "cli/output_file.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/build_info.hpp"
 #include "fgn/error.hpp"
@@ -137,8 +137,8 @@ void run(const StressOptions& o) {
                    "no particle has been removed or let in), bulk density deviation ≤ " + num(bounds.interior_density_deviation) +
                    " (mean |n/n0 − 1| over fluid with n ≥ β n0, every check)\n\n";
   const auto save = [&] {
-    write_text_atomically(std::filesystem::path(o.out) / "stress.json", report.dump(1) + "\n");
-    write_text_atomically(std::filesystem::path(o.out) / "stress.md", md);
+    write_file_atomically(std::filesystem::path(o.out) / "stress.json", report.dump(1) + "\n");
+    write_file_atomically(std::filesystem::path(o.out) / "stress.md", md);
   };
   const auto log = [&](const std::string& s) {
     if (!o.quiet) std::fprintf(stderr, "fgn stress: %s\n", s.c_str());

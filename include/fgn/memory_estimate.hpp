@@ -4,11 +4,13 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <string>
 
 #include "fgn/context.hpp"
 #include "fgn/error.hpp"
 #include "fgn/particles.hpp"
+#include "fgn/scene.hpp"
 
 namespace fgn {
 
@@ -35,7 +37,10 @@ MemoryEstimate estimate_memory(SolverKind solver, const ParticleCounts& counts);
 // free and total memory, when the margin-inflated estimate exceeds `free_bytes`.
 void require_memory(const MemoryEstimate& e, std::size_t free_bytes, std::size_t total_bytes, const std::string& what);
 
-// On the CUDA backend: require_memory with the device's free memory now. Nothing on the CPU.
-void require_device_memory(const Context& ctx, SolverKind solver, const ParticleCounts& counts, const std::string& what);
+// On the CUDA backend: require_memory with the device's free memory now for a run of `scene` that
+// starts from `counts` after `start_step` steps, with the fluid its emitters let in up to the scene's
+// run.steps; the message names the scene's file. Nothing on the CPU.
+void require_device_memory(const Context& ctx, SolverKind solver, const Scene& scene, const ParticleCounts& counts,
+                           std::int64_t start_step);
 
 }  // namespace fgn

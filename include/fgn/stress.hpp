@@ -69,8 +69,8 @@ struct StressRun {
 };
 
 // Fluid particles more than l0/2 outside the container's interior (through a wall; the open top does
-// not count); 0 for a scene without a container. With `skip`, particle i is left out where skip[i].
-std::size_t fluid_outside_container(const Scene& scene, Span<const Vec3> x, const std::vector<char>* skip = nullptr);
+// not count); 0 for a scene without a container.
+std::size_t fluid_outside_container(const Scene& scene, Span<const Vec3> x);
 // Σ_i (½|u_i|² − g·x_i) over the particles, J/kg.
 double fluid_energy(const Vec3& gravity, Span<const Vec3> x, Span<const Vec3> u);
 
