@@ -17,6 +17,7 @@
 #include "fgn/nn/fused.hpp"
 #include "fgn/nn/networks.hpp"
 #include "fluid_bookkeeping.hpp"
+#include "moving_boundary.hpp"
 
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::AdvectionFeaturesOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::CollisionFeaturesOp)
@@ -86,6 +87,7 @@ struct FgnSolver::Impl {
   Buffer<float> divergence;
   Buffer<std::uint8_t> carry;
   FluidBookkeeping book;
+  MovingBoundary moving;
   std::int64_t steps = 0;
   FgnStepStats stats;
   std::unique_ptr<StageTimer> timer;
@@ -116,17 +118,23 @@ struct FgnSolver::Impl {
         divergence(context.space()),
         carry(context.space()),
         book(context, ps),
+        moving(context, s, ps),
         steps(start_step) {
     book.set_removed(removed);
     book.set_sources(scene, start_step);
     stats.step = steps;
     stats.removed = removed;
-    const auto nb = static_cast<std::uint32_t>(ps.boundary_count());
-    const Span<const Vec3> boundary(ps.position.data(), nb);
-    builder.set_boundary(ctx, boundary);
-    boundary_grid.bin_async(ctx, boundary, 0);
+    place_boundary(steps);
     stats.fluid = ps.fluid_count();
     ctx.synchronize();
+  }
+
+  // The boundary at step k's time (moving bodies placed there), binned for both searches.
+  void place_boundary(std::int64_t k) {
+    moving.place(ctx, ps, static_cast<double>(k) * scene.physics.dt);
+    const Span<const Vec3> boundary(ps.position.data(), ps.boundary_count());
+    builder.set_boundary(ctx, boundary);
+    boundary_grid.bin_async(ctx, boundary, 0);
   }
 
   void mark(int stage) {
@@ -158,6 +166,10 @@ struct FgnSolver::Impl {
                          detail::fgn_step::AdvectOp{adv.out.data(), adv.outs, scene.physics.gravity, scene.physics.viscosity, dt, nb, x, v,
                                                     accel.data()});
     mark(fgn_advection);
+    if (moving.active()) {  // the walls to t^{n+1} for the collision pairs at x* and everything after
+      place_boundary(steps + 1);
+      mark(fgn_bookkeeping);
+    }
 
     // Collision net on graph 1's close pairs at x* (eqs. 21–23); skipped when there are none.
     builder.build_collision(ctx, graph1, Span<const Vec3>(x, n), Span<const ParticleKind>(ps.kind.data(), n), r_col,
@@ -213,7 +225,12 @@ struct FgnSolver::Impl {
     const float max_speed = book.read_health();
     mark(fgn_bookkeeping);
     if (timer) timer->end_step();
-    book.check(max_speed, scene.solver.max_speed, steps + 1, dt, "FGN");
+    try {
+      book.check(max_speed, scene.solver.max_speed, steps + 1, dt, "FGN");
+    } catch (...) {
+      if (moving.active()) place_boundary(steps);  // back with the restored fluid
+      throw;
+    }
     steps += 1;
     stats.step = steps;
     stats.max_speed = max_speed;

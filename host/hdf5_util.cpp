@@ -302,6 +302,12 @@ bool has_attribute(hid_t obj, const std::string& name) {
   return ex > 0;
 }
 
+bool has_dataset(hid_t obj, const std::string& path) {
+  const htri_t ex = H5Lexists(obj, path.c_str(), H5P_DEFAULT);
+  if (ex < 0) fail(obj, "", "cannot look up '" + path + "'");
+  return ex > 0;
+}
+
 void write_attribute_double(hid_t obj, const std::string& name, double value) {
   Dataspace space(check_id(H5Screate(H5S_SCALAR), obj, "", "cannot create a dataspace"));
   write_attribute_raw(obj, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, space, &value);

@@ -176,6 +176,8 @@ bool type_is(hid_t type);
 // --- attributes (on a file's root, a group or a dataset) --------------------------------------------
 
 bool has_attribute(hid_t obj, const std::string& name);
+// Whether `path` (absolute, its groups existing) names a link in the file of `obj`.
+bool has_dataset(hid_t obj, const std::string& path);
 // Writers replace an attribute of the same name. Strings are variable-length UTF-8 (h5py reads them
 // as str); readers also accept fixed-length strings. Numbers must be stored as a scalar (or a
 // single element) of the right class: any float type for double, any integer type for int64 (whose

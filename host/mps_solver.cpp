@@ -1,6 +1,7 @@
 // The MPS step pipeline (DESIGN.md §3): one orchestrator for both backends. Every formula is an
 // operation of detail/mps_ops.hpp run by detail::parallel_for; neighbour lists come from the grid
-// search with the static boundary binned once.
+// search with the static boundary binned once (a scene with moving boundaries places and bins them
+// again each step, after the advection: the walls are at t^{n+1} for every quantity at x*).
 //
 // Two neighbour searches per step, both at the Laplacian radius re_lap: one at xⁿ (viscosity), one
 // at x* after advection (collision, number density, divergence, pressure equation, gradient). The
@@ -22,6 +23,7 @@
 #include "fgn/memory_estimate.hpp"
 #include "fgn/neighbor_search.hpp"
 #include "fluid_bookkeeping.hpp"
+#include "moving_boundary.hpp"
 
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ViscosityOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::AdvectOp)
@@ -86,6 +88,7 @@ struct MpsSolver::Impl {
   Buffer<double> diag, rhs, solution;
   detail::ConjugateGradient cg;
   FluidBookkeeping book;
+  MovingBoundary moving;
   std::int64_t steps = 0;
   MpsStepStats stats;
   MpsObserver* observer = nullptr;
@@ -115,6 +118,7 @@ struct MpsSolver::Impl {
         solution(context.space()),
         cg(context.space()),
         book(context, ps),
+        moving(context, s, ps),
         steps(start_step) {
     c = detail::mps::make_coefficients(scene, lattice);
     FGN_EXPECTS(settings.re_number_density <= settings.re_laplacian,
@@ -127,10 +131,15 @@ struct MpsSolver::Impl {
     const GridSpec spec = make_grid(domain.min, domain.max, c.re_lap);
     boundary_grid.set_spec(spec);
     fluid_grid.set_spec(spec);
-    const std::size_t nb = ps.boundary_count();
-    boundary_grid.bin_async(ctx, Span<const Vec3>(ps.position.data(), nb), 0);
+    place_boundary(steps);
     stats.fluid = ps.fluid_count();
     ctx.synchronize();
+  }
+
+  // The boundary at step k's time (moving bodies placed there), binned.
+  void place_boundary(std::int64_t k) {
+    moving.place(ctx, ps, static_cast<double>(k) * c.dt);
+    boundary_grid.bin_async(ctx, Span<const Vec3>(ps.position.data(), ps.boundary_count()), 0);
   }
 
   std::uint32_t nd() const { return static_cast<std::uint32_t>(ps.dummy_count()); }
@@ -168,6 +177,10 @@ struct MpsSolver::Impl {
     if (observer) observer->on_advection(steps, ps, Span<const Vec3>(accel.data(), n_fluid));
     detail::parallel_for(ctx, n_fluid, detail::mps::AdvectOp{c.dt, x, u, accel.data(), first_fluid});
     mark(mps_viscosity);
+    if (moving.active()) {  // the walls to t^{n+1} for everything at x*
+      place_boundary(steps + 1);
+      mark(mps_bookkeeping);
+    }
 
     // Step 2: neighbours at x*; collision (Jacobi).
     fluid_grid.bin_async(ctx, fluid_positions(), first_fluid);
@@ -237,7 +250,12 @@ struct MpsSolver::Impl {
     const float max_speed = book.read_health(&unknowns);
     mark(mps_bookkeeping);
     if (timer) timer->end_step();
-    book.check(max_speed, scene.solver.max_speed, steps + 1, c.dt, "MPS");
+    try {
+      book.check(max_speed, scene.solver.max_speed, steps + 1, c.dt, "MPS");
+    } catch (...) {
+      if (moving.active()) place_boundary(steps);  // back with the restored fluid
+      throw;
+    }
     steps += 1;
     stats.step = steps;
     stats.cg_iterations = cgr.iterations;

@@ -225,14 +225,76 @@ VelocitySpec read_velocity(const Node& n) {
   return v;
 }
 
+// "motion" of a container or obstacle (include/fgn/motion.hpp): "path" ([[t, dx, dy, dz], …]) or
+// "oscillation" ({"amplitude", "period"}), and/or "rotation" ({"axis", "pivot", then
+// "angular_velocity" or "amplitude_deg" and "period"}); "start" and "end" for the last two.
+Motion read_motion(const Node& n) {
+  n.expect_object({"path", "oscillation", "rotation", "start", "end"});
+  Motion m;
+  if (n.has("path") && n.has("oscillation")) n["oscillation"].fail("give either path or oscillation, not both");
+  if (n.has("path")) {
+    const Node p = n["path"];
+    if (!p.value().is_array() || p.value().size() < 2) p.fail_value("expected at least two keyframes [t, dx, dy, dz]");
+    m.translation = Motion::Translation::path;
+    for (std::size_t k = 0; k < p.value().size(); ++k) {
+      const auto v = read_numbers(p.element(k), 4);
+      if (k == 0 && !(v[0] >= 0)) p.element(k).fail_value("the first keyframe's time must not be negative");
+      if (k == 0 && (v[1] != 0 || v[2] != 0 || v[3] != 0))
+        p.element(k).fail_value("the first keyframe's offset must be [0, 0, 0] (the body starts where the scene puts it)");
+      if (k > 0 && !(v[0] > m.path.back()[0])) p.element(k).fail_value("keyframe times must increase");
+      m.path.push_back({v[0], v[1], v[2], v[3]});
+    }
+  }
+  if (n.has("oscillation")) {
+    const Node o = n["oscillation"];
+    o.expect_object({"amplitude", "period"});
+    m.translation = Motion::Translation::oscillation;
+    const auto a = read_numbers(o["amplitude"], 3);
+    m.amplitude = {a[0], a[1], a[2]};
+    m.period = read_positive(o["period"]);
+  }
+  if (n.has("rotation")) {
+    const Node r = n["rotation"];
+    r.expect_object({"axis", "pivot", "angular_velocity", "amplitude_deg", "period"});
+    const auto a = read_numbers(r["axis"], 3);
+    const double len = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    if (!(len > 0)) r["axis"].fail_value("must not be zero");
+    m.axis = {a[0] / len, a[1] / len, a[2] / len};
+    const auto c = read_numbers(r["pivot"], 3);
+    m.pivot = {c[0], c[1], c[2]};
+    if (r.has("angular_velocity") == r.has("amplitude_deg"))
+      r.fail("give either angular_velocity (rad/s) or amplitude_deg with period");
+    if (r.has("angular_velocity")) {
+      if (r.has("period")) r["period"].fail("goes with amplitude_deg, not with angular_velocity");
+      m.rotation = Motion::Rotation::steady;
+      m.angular_velocity = read_double(r["angular_velocity"]);
+    } else {
+      m.rotation = Motion::Rotation::oscillation;
+      m.amplitude_deg = read_double(r["amplitude_deg"]);
+      m.rotation_period = read_positive(r["period"]);
+    }
+  }
+  if (!m.moves()) n.fail("give a path, an oscillation or a rotation");
+  const bool timed = m.translation == Motion::Translation::oscillation || m.rotation != Motion::Rotation::none;
+  for (const char* key : {"start", "end"})
+    if (n.has(key) && !timed) n[key].fail("applies to an oscillation or a rotation (a path has its own times)");
+  if (n.has("start")) m.start = read_non_negative(n["start"]);
+  if (n.has("end")) {
+    m.end = read_double(n["end"]);
+    if (!(m.end > m.start)) n["end"].fail_value(detail::concat("must be later than start (", m.start, " s)"));
+  }
+  return m;
+}
+
 Container read_container(const Node& n) {
-  n.expect_object({"min", "max", "wall_layers", "dummy_layers", "open_top"});
+  n.expect_object({"min", "max", "wall_layers", "dummy_layers", "open_top", "motion"});
   Container c;
   c.present = true;
   c.interior = read_box(n);
   if (n.has("wall_layers")) c.wall_layers = read_layers(n["wall_layers"], 1);
   if (n.has("dummy_layers")) c.dummy_layers = read_layers(n["dummy_layers"], 0);
   if (n.has("open_top")) c.open_top = read_bool(n["open_top"]);
+  if (n.has("motion")) c.motion = read_motion(n["motion"]);
   return c;
 }
 
@@ -303,11 +365,11 @@ Obstacle read_obstacle(const Node& n) {
   }
   switch (o.shape) {
     case Obstacle::Shape::box:
-      n.expect_object({"shape", "min", "max", "wall_layers", "dummy_layers"});
+      n.expect_object({"shape", "min", "max", "wall_layers", "dummy_layers", "motion"});
       o.box = read_box(n);
       break;
     case Obstacle::Shape::cylinder: {
-      n.expect_object({"shape", "center", "radius", "z", "wall_layers", "dummy_layers"});
+      n.expect_object({"shape", "center", "radius", "z", "wall_layers", "dummy_layers", "motion"});
       const auto c = read_numbers(n["center"], 2);
       o.center = {static_cast<float>(c[0]), static_cast<float>(c[1]), 0.f};
       o.radius = read_positive(n["radius"]);
@@ -318,18 +380,19 @@ Obstacle read_obstacle(const Node& n) {
       break;
     }
     case Obstacle::Shape::sphere:
-      n.expect_object({"shape", "center", "radius", "wall_layers", "dummy_layers"});
+      n.expect_object({"shape", "center", "radius", "wall_layers", "dummy_layers", "motion"});
       o.center = read_vec3(n["center"]);
       o.radius = read_positive(n["radius"]);
       break;
     case Obstacle::Shape::mesh:
-      n.expect_object({"shape", "mesh", "scale", "rotate", "translate", "side", "wall_layers", "dummy_layers"});
+      n.expect_object({"shape", "mesh", "scale", "rotate", "translate", "side", "wall_layers", "dummy_layers", "motion"});
       o.mesh = read_mesh_spec(n);
       if (n.has("side")) o.outside = read_choice(n["side"], {"inside", "outside"}) == 1;
       break;
   }
   if (n.has("wall_layers")) o.wall_layers = read_layers(n["wall_layers"], 1);
   if (n.has("dummy_layers")) o.dummy_layers = read_layers(n["dummy_layers"], 0);
+  if (n.has("motion")) o.motion = read_motion(n["motion"]);
   return o;
 }
 
@@ -558,6 +621,9 @@ Scene parse_scene(const std::string& json_text, const std::string& origin) {
     if (out.has("every")) s.output.every = read_integer(out["every"], 1, std::numeric_limits<std::int64_t>::max());
   }
 
+  if (moving_bodies(s).size() > max_moving_bodies)
+    root.fail(detail::concat("at most ", max_moving_bodies, " moving bodies (container and obstacles with a motion), got ",
+                             moving_bodies(s).size()));
   if (s.fluid.empty() && !s.particles_file && !s.container.present && s.obstacles.empty() && s.emitters.empty())
     root.fail("nothing to simulate: the scene has no fluid, no emitter, no particles_file, no container and no obstacles");
   return s;
@@ -618,6 +684,16 @@ Scene load_scene(const std::string& path) {
   if (in.bad()) throw Error(detail::concat(path, ": cannot read the scene file"));
   return parse_scene(text.str(), path);
 }
+
+std::vector<Motion> moving_bodies(const Scene& scene) {
+  std::vector<Motion> out;
+  if (scene.container.present && scene.container.motion.moves()) out.push_back(scene.container.motion);
+  for (const Obstacle& o : scene.obstacles)
+    if (o.motion.moves()) out.push_back(o.motion);
+  return out;
+}
+
+bool has_moving_boundaries(const Scene& scene) { return !moving_bodies(scene).empty(); }
 
 std::size_t emitted_in_steps(const Scene& scene, std::int64_t steps) {
   std::size_t n = 0;

@@ -111,11 +111,7 @@ class SceneBuilder {
   }
 
   HostParticles build() {
-    obstacle_mesh_.resize(scene_.obstacles.size());
-    if (scene_.container.present) add_container();
-    for (std::size_t j = 0; j < scene_.obstacles.size(); ++j) add_obstacle(static_cast<int>(j));
-    resolve_boundary_overlaps();
-
+    build_boundary();
     HostParticles out;
     for (const BoundaryPoint& b : boundary_) out.push_back(b.x, Vec3{}, b.kind);
     if (!scene_.fluid.empty()) {
@@ -124,6 +120,15 @@ class SceneBuilder {
     }
     out.sort_by_kind();
     return out;
+  }
+
+  // The container's and the obstacles' particles, overlaps resolved, in build order.
+  const std::vector<BoundaryPoint>& build_boundary() {
+    obstacle_mesh_.resize(scene_.obstacles.size());
+    if (scene_.container.present) add_container();
+    for (std::size_t j = 0; j < scene_.obstacles.size(); ++j) add_obstacle(static_cast<int>(j));
+    resolve_boundary_overlaps();
+    return boundary_;
   }
 
  private:
@@ -573,6 +578,45 @@ HostParticles build_particles(const Scene& scene) {
   return SceneBuilder(scene).build();
 }
 
+BoundaryBodies build_boundary_bodies(const Scene& scene) {
+  BoundaryBodies out;
+  if (scene.particles_file) return out;
+  // Body of each source: -1 the container, j obstacles[j].
+  std::vector<std::uint8_t> of_obstacle(scene.obstacles.size(), 0);
+  std::uint8_t next = 1, of_container = 0;
+  if (scene.container.present && scene.container.motion.moves()) of_container = next++;
+  for (std::size_t j = 0; j < scene.obstacles.size(); ++j)
+    if (scene.obstacles[j].motion.moves()) of_obstacle[j] = next++;
+  SceneBuilder builder(scene);
+  const std::vector<BoundaryPoint>& points = builder.build_boundary();
+  // build_particles' order: dummy, then wall, each in build order (the stable sort by kind).
+  for (ParticleKind kind : {ParticleKind::dummy, ParticleKind::wall})
+    for (const BoundaryPoint& b : points)
+      if (b.kind == kind) {
+        out.position.push_back(b.x);
+        out.kind.push_back(b.kind);
+        out.body.push_back(b.source < 0 ? of_container : of_obstacle[static_cast<std::size_t>(b.source)]);
+      }
+  return out;
+}
+
+HostParticles boundary_at_time(const Scene& scene, const BoundaryBodies& bodies, double t) {
+  std::vector<RigidPose> poses;
+  for (const Motion& m : moving_bodies(scene)) poses.push_back(motion_pose(m, t));
+  HostParticles out;
+  out.reserve(bodies.position.size());
+  for (std::size_t i = 0; i < bodies.position.size(); ++i) {
+    if (bodies.body[i] == 0) {
+      out.push_back(bodies.position[i], Vec3{}, bodies.kind[i]);
+      continue;
+    }
+    const RigidPose& p = poses.at(bodies.body[i] - 1u);
+    const Vec3 x = p.place(bodies.position[i]);
+    out.push_back(x, p.velocity_at(x), bodies.kind[i]);
+  }
+  return out;
+}
+
 Aabb scene_domain(const Scene& scene, const HostParticles& particles) {
   if (scene.domain) return *scene.domain;
   const float inf = std::numeric_limits<float>::infinity();
@@ -583,6 +627,24 @@ Aabb scene_domain(const Scene& scene, const HostParticles& particles) {
   };
   for (std::size_t p = 0; p < particles.size(); ++p)
     if (particles.kind[p] != ParticleKind::fluid) grow_to(particles.position[p]);
+  if (has_moving_boundaries(scene)) {
+    // Each moving body's box, swept over its whole motion.
+    const std::vector<Motion> motions = moving_bodies(scene);
+    const BoundaryBodies bodies = build_boundary_bodies(scene);
+    for (std::size_t b = 0; b < motions.size(); ++b) {
+      Vec3 blo{inf, inf, inf}, bhi{-inf, -inf, -inf};
+      for (std::size_t p = 0; p < bodies.body.size(); ++p)
+        if (bodies.body[p] == b + 1) {
+          const Vec3 x = bodies.position[p];
+          blo = {std::min(blo.x, x.x), std::min(blo.y, x.y), std::min(blo.z, x.z)};
+          bhi = {std::max(bhi.x, x.x), std::max(bhi.y, x.y), std::max(bhi.z, x.z)};
+        }
+      if (!(blo.x <= bhi.x)) continue;
+      swept_bounds(motions[b], blo, bhi);
+      grow_to(blo);
+      grow_to(bhi);
+    }
+  }
   const float l0 = scene.physics.l0;
   if (lo.x <= hi.x) {
     const float height = std::max(hi.z - lo.z, 4 * l0);

@@ -24,7 +24,7 @@ std::string StressRun::verdict(const StressBounds& b) const {
   if (!stable) why.push_back("unstable");
   if (max_outside > 0) why.push_back(std::to_string(max_outside) + " through a wall");
   if (!count_conserved) why.push_back("particles lost");
-  if (energy_growth > b.energy_growth) why.push_back("energy grew");
+  if (energy_checked && energy_growth > b.energy_growth) why.push_back("energy grew");
   if (max_interior_density_deviation > b.interior_density_deviation) why.push_back("density drifted");
   if (why.empty()) return "pass";
   std::string s = "FAIL:";
@@ -69,8 +69,14 @@ struct Observer {
 
   bool tracks_over_top() const { return scene.container.present && scene.container.open_top; }
 
+  // A point in the container's own frame (where the scene builds it): a moving container's fluid is
+  // judged against the walls where they are.
+  Vec3 in_container_frame(Vec3 x, double time) const {
+    return scene.container.motion.moves() ? motion_pose(scene.container.motion, time).to_body(x) : x;
+  }
+
   // After every step: the fluid particles now above the walls' top.
-  void track(const ParticleSet& ps) {
+  void track(const ParticleSet& ps, double time) {
     if (!tracks_over_top()) return;
     const std::size_t first = ps.fluid_begin(), n = ps.fluid_count();
     std::vector<Vec3> x(n);
@@ -81,7 +87,7 @@ struct Observer {
     }
     const float top = scene.container.interior.max.z + 0.5f * scene.physics.l0;
     for (std::size_t i = 0; i < n; ++i)
-      if (x[i].z > top) over_top.insert(id[i]);
+      if (in_container_frame(x[i], time).z > top) over_top.insert(id[i]);
   }
 
   StressCheck check(const ParticleSet& ps, std::int64_t step, double time, std::size_t removed,
@@ -106,7 +112,7 @@ struct Observer {
       }
       // Outside the walls: over the top when the particle was seen above them, else through them.
       for (std::size_t i = 0; i < x.size(); ++i) {
-        if (!outside_container(scene, x[i])) continue;
+        if (!outside_container(scene, in_container_frame(x[i], time))) continue;
         if (!id.empty() && over_top.count(id[first + i])) {
           ++c.over_top;
         } else {
@@ -144,7 +150,7 @@ void roll(Solver& solver, Observer& obs, std::int64_t steps, std::int64_t check_
     }
     seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     ++run.steps_done;
-    obs.track(solver.particles());
+    obs.track(solver.particles(), solver.time());
     if ((s + 1) % check_every == 0 || s + 1 == steps) take();
   }
   run.seconds = seconds;
@@ -182,6 +188,8 @@ StressRun stress_rollout(Context& ctx, const Scene& scene, const StressSolver& s
   }
   // Summaries over the checks.
   const StressCheck& c0 = run.checks.front();
+  const bool moving = has_moving_boundaries(scene);
+  run.energy_checked = !moving;
   double mean_height = 0;
   for (std::size_t i = initial.counts().boundary(); i < initial.size(); ++i)
     mean_height += static_cast<double>(initial.position[i].z - obs.floor_z);
@@ -193,7 +201,9 @@ StressRun stress_rollout(Context& ctx, const Scene& scene, const StressSolver& s
     run.max_speed = std::max(run.max_speed, c.max_speed);
     run.max_interior_density_deviation = std::max(run.max_interior_density_deviation, c.interior_density_deviation);
     if (c.fluid + c.removed != run.fluid_initial + c.emitted) run.count_conserved = false;
-    // Energy may only be compared while no particle has left or come in (each takes or brings its energy).
+    // Energy may only be compared while no particle has left or come in (each takes or brings its
+    // energy), and not at all where moving boundaries do work on the fluid.
+    if (moving) continue;
     if (c.removed == 0 && c.emitted == 0) run.energy_growth = std::max(run.energy_growth, (c.energy - c0.energy) / scale);
   }
   run.fluid_final = run.checks.back().fluid;

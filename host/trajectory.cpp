@@ -67,6 +67,8 @@ const char* const path_frames_offset = "/frames/offset";
 const char* const path_frames_count = "/frames/count";
 const char* const path_boundary_position = "/boundary/position";
 const char* const path_boundary_kind = "/boundary/kind";
+// Moving boundaries: the boundary's positions at every frame, frame k in rows k Nb … (k + 1) Nb − 1.
+const char* const path_boundary_frame_position = "/boundary/frame_position";
 
 struct FrameRecord {
   std::int64_t step = 0;
@@ -149,8 +151,10 @@ const char* const xdmf_footer =
     " </Domain>\n"
     "</Xdmf>\n";
 
-// The time step of one frame (its text depends on that frame alone).
-std::string xdmf_frame(const std::string& file, std::uint64_t boundary_count, const FrameRecord& f) {
+// The time step of one frame (its text depends on that frame alone). `moving_frame`: the frame's
+// index when the boundary moves (its positions are that frame's rows of /boundary/frame_position), else −1.
+std::string xdmf_frame(const std::string& file, std::uint64_t boundary_count, const FrameRecord& f,
+                       std::int64_t moving_frame) {
   std::string x;
   x.reserve(2048);
   const std::string n = std::to_string(f.count);
@@ -186,8 +190,12 @@ std::string xdmf_frame(const std::string& file, std::uint64_t boundary_count, co
     x += "    <Grid Name=\"boundary\" GridType=\"Uniform\">\n";
     x += "     <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" + nb + "\" NodesPerElement=\"1\"/>\n";
     x += "     <Geometry GeometryType=\"XYZ\">\n";
-    x += "      <DataItem Dimensions=\"" + nb + " 3\" NumberType=\"Float\" Precision=\"4\" Format=\"HDF\">" + file + ":" +
-         path_boundary_position + "</DataItem>\n";
+    if (moving_frame >= 0)
+      append_hyperslab(x, "      ", file, path_boundary_frame_position,
+                       static_cast<std::uint64_t>(moving_frame) * boundary_count, boundary_count, 3, "Float");
+    else
+      x += "      <DataItem Dimensions=\"" + nb + " 3\" NumberType=\"Float\" Precision=\"4\" Format=\"HDF\">" + file +
+           ":" + path_boundary_position + "</DataItem>\n";
     x += "     </Geometry>\n";
     x += "     <Attribute Name=\"kind\" AttributeType=\"Scalar\" Center=\"Node\">\n";
     x += "      <DataItem Dimensions=\"" + nb + "\" NumberType=\"UChar\" Precision=\"1\" Format=\"HDF\">" + file + ":" +
@@ -230,6 +238,7 @@ struct TrajectoryWriter::Impl {
   std::string path, xdmf_path;
   TrajectoryWriterOptions options;
   std::uint64_t boundary_count = 0;
+  bool moving_boundary = false;  // /boundary/frame_position exists
   std::uint64_t fluid_rows = 0;  // current length of the /fluid arrays
   std::vector<FrameRecord> frames;
   std::string xdmf_file;    // the .h5 file's name as the sidecar names it (XML-escaped)
@@ -243,7 +252,10 @@ struct TrajectoryWriter::Impl {
   void rebuild();
   void append(std::int64_t step, double time, std::uint64_t offset, Span<const Vec3> position,
               Span<const Vec3> velocity, Span<const float> pressure, Span<const float> number_density,
-              Span<const std::uint32_t> id);
+              Span<const std::uint32_t> id, Span<const Vec3> boundary_position);
+  std::string xdmf_of(std::size_t k) const {
+    return xdmf_frame(xdmf_file, boundary_count, frames[k], moving_boundary ? static_cast<std::int64_t>(k) : -1);
+  }
 };
 
 void TrajectoryWriter::Impl::create(const TrajectoryMetadata& md, const HostParticles& boundary) {
@@ -286,6 +298,13 @@ void TrajectoryWriter::Impl::create(const TrajectoryMetadata& md, const HostPart
                                boundary_count, 3, boundary_opt),
       "units", "m");
   h5::write_dataset<std::uint8_t>(file, path_boundary_kind, bkind.data(), boundary_count, 0, boundary_opt);
+  moving_boundary = options.moving_boundary;
+  if (moving_boundary) {
+    // One chunk per frame: compressed, a written chunk is never re-encoded (see the file comment).
+    const h5::DatasetOptions moving_opt{std::max<hsize_t>(boundary_count, 1), options.compress, /*extendible=*/true};
+    h5::write_attribute_string(h5::create_dataset<float>(file, path_boundary_frame_position, 0, 3, moving_opt), "units",
+                               "m");
+  }
 
   h5::write_attribute_string(file, "format", format_name);
   h5::write_attribute_int64(file, "format_version", trajectory_format_version);
@@ -309,7 +328,8 @@ void TrajectoryWriter::Impl::create(const TrajectoryMetadata& md, const HostPart
 
 void TrajectoryWriter::Impl::append(std::int64_t step, double time, std::uint64_t offset, Span<const Vec3> position,
                                     Span<const Vec3> velocity, Span<const float> pressure,
-                                    Span<const float> number_density, Span<const std::uint32_t> id) {
+                                    Span<const float> number_density, Span<const std::uint32_t> id,
+                                    Span<const Vec3> boundary_position) {
   const hsize_t n = position.size();
   h5::PropList fapl = writer_fapl();
   h5::File file = h5::open_file(path, H5F_ACC_RDWR | H5F_ACC_SWMR_WRITE, fapl);
@@ -327,6 +347,11 @@ void TrajectoryWriter::Impl::append(std::int64_t step, double time, std::uint64_
   put_rows(path_fluid_pressure, pressure.data());
   put_rows(path_fluid_number_density, number_density.data());
   put_rows(path_fluid_id, id.data());
+  if (moving_boundary && boundary_count > 0) {
+    h5::Dataset ds = h5::open_dataset(file, path_boundary_frame_position);
+    h5::write_rows_extending<float>(ds, frames.size() * boundary_count, floats(boundary_position), boundary_count);
+    h5::flush(ds);
+  }
   // Everything of the particle data on disk before the table changes: HDF5 may merge adjacent
   // metadata into one write(), and no write may carry both a new table entry and data it needs.
   h5::check(H5Fflush(file, H5F_SCOPE_LOCAL), path, "cannot flush frame " + std::to_string(frames.size()));
@@ -421,6 +446,7 @@ void TrajectoryWriter::Impl::cut_frame_table() {
   options.compress = H5Pget_nfilters(dcpl) > 0;
   h5::Dataset boundary = h5::open_dataset(file, path_boundary_position);
   boundary_count = h5::shape(boundary).at(0);
+  moving_boundary = h5::has_dataset(file, path_boundary_frame_position);
 
   for (const char* name : {path_frames_count, path_frames_offset, path_frames_time, path_frames_step}) {
     h5::Dataset ds = h5::open_dataset(file, name);
@@ -452,6 +478,7 @@ void TrajectoryWriter::Impl::rebuild() {
         o.chunk_particles = static_cast<int>(chunk[0]);
       o.compress = H5Pget_nfilters(dcpl) > 0;
     }
+    o.moving_boundary = r.moving_boundary();
     TrajectoryWriter w(tmp, r.metadata(), r.boundary(), o);
     for (std::size_t k = 0; k < frames.size(); ++k) w.write_frame(r.read_frame(k));
     w.close();
@@ -485,7 +512,7 @@ TrajectoryWriter TrajectoryWriter::reopen(const std::string& path, std::int64_t 
     }
   }
   m.xdmf_file = xml_escape(std::filesystem::path(path).filename().string());
-  for (const FrameRecord& f : m.frames) m.xdmf_frames += xdmf_frame(m.xdmf_file, m.boundary_count, f);
+  for (std::size_t k = 0; k < m.frames.size(); ++k) m.xdmf_frames += m.xdmf_of(k);
   if (m.options.xdmf) replace_xdmf_file(m.xdmf_path, m.xdmf_frames);
   return w;
 }
@@ -496,7 +523,7 @@ TrajectoryWriter& TrajectoryWriter::operator=(TrajectoryWriter&&) noexcept = def
 
 void TrajectoryWriter::write_frame(std::int64_t step, double time, Span<const Vec3> position, Span<const Vec3> velocity,
                                    Span<const float> pressure, Span<const float> number_density,
-                                   Span<const std::uint32_t> id) {
+                                   Span<const std::uint32_t> id, Span<const Vec3> boundary_position) {
   FGN_EXPECTS(impl_, "trajectory writer: use of a moved-from writer");
   Impl& m = *impl_;
   FGN_EXPECTS(!m.closed, m.path, ": write_frame after close()");
@@ -509,6 +536,10 @@ void TrajectoryWriter::write_frame(std::int64_t step, double time, Span<const Ve
               " after step ", m.frames.empty() ? 0 : m.frames.back().step, ")");
   FGN_EXPECTS(std::isfinite(time), m.path, ": frame at step ", step, ": time is not finite (", time, ")");
   FGN_EXPECTS(step != unwritten_step, m.path, ": step ", step, " is reserved (it marks unwritten entries)");
+  const std::size_t nb_expected = m.moving_boundary ? static_cast<std::size_t>(m.boundary_count) : 0;
+  FGN_EXPECTS(boundary_position.size() == nb_expected, m.path, ": frame at step ", step, ": ",
+              boundary_position.size(), " boundary positions given, expected ", nb_expected,
+              m.moving_boundary ? " (the file stores the moving boundary with every frame)" : " (the boundary is static)");
 
   // Compressed chunks are re-encoded when rewritten; starting each frame on a fresh chunk means a
   // written chunk is never touched again (see the file comment).
@@ -518,7 +549,7 @@ void TrajectoryWriter::write_frame(std::int64_t step, double time, Span<const Ve
     offset = (offset + c - 1) / c * c;
   }
   try {
-    m.append(step, time, offset, position, velocity, pressure, number_density, id);
+    m.append(step, time, offset, position, velocity, pressure, number_density, id, boundary_position);
   } catch (...) {
     m.failed = true;
     throw;
@@ -526,7 +557,7 @@ void TrajectoryWriter::write_frame(std::int64_t step, double time, Span<const Ve
   m.frames.push_back({step, time, offset, n});
   if (n > 0) m.fluid_rows = offset + n;
   if (m.options.xdmf) {
-    m.xdmf_frames += xdmf_frame(m.xdmf_file, m.boundary_count, m.frames.back());
+    m.xdmf_frames += m.xdmf_of(m.frames.size() - 1);
     replace_xdmf_file(m.xdmf_path, m.xdmf_frames);
   }
 }
@@ -534,7 +565,7 @@ void TrajectoryWriter::write_frame(std::int64_t step, double time, Span<const Ve
 void TrajectoryWriter::write_frame(const TrajectoryFrame& f) {
   write_frame(f.step, f.time, {f.position.data(), f.position.size()}, {f.velocity.data(), f.velocity.size()},
               {f.pressure.data(), f.pressure.size()}, {f.number_density.data(), f.number_density.size()},
-              {f.id.data(), f.id.size()});
+              {f.id.data(), f.id.size()}, {f.boundary_position.data(), f.boundary_position.size()});
 }
 
 std::size_t TrajectoryWriter::frames_written() const { return impl_ ? impl_->frames.size() : 0; }
@@ -556,7 +587,7 @@ struct TrajectoryReader::Impl {
   TrajectoryMetadata metadata;
   std::vector<FrameRecord> frames;
   h5::Dataset position, velocity, pressure, number_density, id;
-  h5::Dataset boundary_position, boundary_kind;
+  h5::Dataset boundary_position, boundary_kind, boundary_frame_position;  // the last one only when moving
   std::uint64_t boundary_count = 0;
 
   [[noreturn]] void bad(const std::string& what) const { throw Error(path + ": " + what); }
@@ -690,6 +721,13 @@ void TrajectoryReader::Impl::read_frame_table() {
   if (kinds != boundary_count)
     bad("/boundary/kind has " + std::to_string(kinds) + " entries but /boundary/position " +
         std::to_string(boundary_count) + " rows");
+  if (h5::has_dataset(file, path_boundary_frame_position)) {
+    boundary_frame_position = h5::open_dataset(file, path_boundary_frame_position);
+    const hsize_t moving_rows = h5::require<float>(boundary_frame_position, 3);
+    if (moving_rows < frames.size() * boundary_count)
+      bad("/boundary/frame_position has " + std::to_string(moving_rows) + " rows, fewer than the " +
+          std::to_string(frames.size()) + " frames of " + std::to_string(boundary_count) + " boundary particles need");
+  }
 }
 
 TrajectoryReader::TrajectoryReader(const std::string& path) : impl_(std::make_unique<Impl>()) {
@@ -736,14 +774,31 @@ TrajectoryFrame TrajectoryReader::read_frame(std::size_t k) const {
   h5::read_rows<float>(m.pressure, f.offset, n, out.pressure.data());
   h5::read_rows<float>(m.number_density, f.offset, n, out.number_density.data());
   h5::read_rows<std::uint32_t>(m.id, f.offset, n, out.id.data());
+  if (m.boundary_frame_position.valid() && m.boundary_count > 0) {
+    const std::uint64_t nb = m.boundary_count;
+    out.boundary_position.resize(static_cast<std::size_t>(nb));
+    h5::require_rows_stored(m.boundary_frame_position, k * nb, nb, size);
+    h5::read_rows<float>(m.boundary_frame_position, k * nb, nb, floats(out.boundary_position));
+  }
   return out;
+}
+
+bool TrajectoryReader::moving_boundary() const { return impl_->boundary_frame_position.valid(); }
+
+HostParticles TrajectoryReader::boundary_at(std::size_t k) const {
+  HostParticles b = boundary();
+  if (!moving_boundary()) return b;
+  const TrajectoryFrame f = read_frame(k);
+  b.position = f.boundary_position;
+  return b;
 }
 
 void TrajectoryReader::write_xdmf() const {
   const Impl& m = *impl_;
   const std::string file = xml_escape(std::filesystem::path(m.path).filename().string());
   std::string frames;
-  for (const FrameRecord& f : m.frames) frames += xdmf_frame(file, m.boundary_count, f);
+  for (std::size_t k = 0; k < m.frames.size(); ++k)
+    frames += xdmf_frame(file, m.boundary_count, m.frames[k], moving_boundary() ? static_cast<std::int64_t>(k) : -1);
   replace_xdmf_file(trajectory_xdmf_path(m.path), frames);
 }
 

@@ -139,5 +139,33 @@ TEST(BenchHarnessCuda, ScalingQuick) {
   check_scaling(Backend::cuda);
 }
 
+void check_features(Backend backend) {
+  bench::Options o;
+  o.backend = backend;
+  o.quick = true;
+  o.verbose = false;
+  const bench::SuiteResult r = bench::run_features(o);
+  EXPECT_EQ(r.name, "features");
+  ASSERT_EQ(r.data["rows"].size(), 4u);  // plain, obstacle, emitter and sink, moving container
+  const auto& rows = r.data["rows"];
+  EXPECT_GT(rows[1]["boundary"].get<std::size_t>(), rows[0]["boundary"].get<std::size_t>());  // the obstacle
+  EXPECT_EQ(rows[2]["boundary"], rows[0]["boundary"]);
+  EXPECT_EQ(rows[3]["boundary"], rows[0]["boundary"]);
+  for (const auto& row : rows)
+    for (const char* solver : {"mps", "fgn"}) {
+      EXPECT_GT(row[solver]["median_ms"].get<double>(), 0.0) << row["scene"] << " " << solver;
+      EXPECT_GE(row[solver]["stages_ms"]["bookkeeping"].get<double>(), 0.0);
+    }
+  ASSERT_EQ(r.tables.size(), 1u);
+  EXPECT_EQ(r.tables[0].rows.size(), 4u);
+}
+
+TEST(BenchHarness, FeaturesQuickOnCpu) { check_features(Backend::cpu); }
+
+TEST(BenchHarnessCuda, FeaturesQuick) {
+  FGN_REQUIRE_CUDA();
+  check_features(Backend::cuda);
+}
+
 }  // namespace
 }  // namespace fgn

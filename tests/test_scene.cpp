@@ -70,6 +70,9 @@ const std::map<std::string, Counts>& expected_counts() {
     // The ledge: a 30 × 25 × 20 box with 2 + 2 layers: 15000 − 26·21·16 wall, 26·21·16 − 22·17·12 dummy.
     t["water_fall_25k.json"] = fluid(25000) + open_tank(70, 25, 70) + Counts{0, 15000 - 8736, 8736 - 4488};
     t["hydrostatic_tank.json"] = fluid(2000) + open_tank(20, 10, 20);
+    // Moving containers: built where they start.
+    t["moving_container.json"] = fluid(3200) + open_tank(20, 20, 20);
+    t["sloshing_tank.json"] = fluid(960) + open_tank(20, 6, 16);
     // Mesh scenes: the tank by hand; the bunny's own points and the bunny-shaped fluid as the mesh gives
     // them (tests/test_mesh.cpp checks the mesh queries against brute force and fluid against volume).
     t["bunny_obstacle.json"] = fluid(4800) + open_tank(40, 30, 50) + Counts{0, 828, 248};

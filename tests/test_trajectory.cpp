@@ -316,7 +316,22 @@ std::size_t check_xdmf(const std::string& h5_path, const TrajectoryReader& r) {
     }
     EXPECT_EQ(grids.count("boundary"), boundary_count > 0 ? 1u : 0u);
     if (boundary_count > 0) {
-      EXPECT_EQ(grids.at("boundary")->one("Topology").attrs.at("NumberOfElements"), std::to_string(boundary_count));
+      const XmlElement& b = *grids.at("boundary");
+      EXPECT_EQ(b.one("Topology").attrs.at("NumberOfElements"), std::to_string(boundary_count));
+      const XmlElement& item = b.one("Geometry").one("DataItem");
+      if (r.moving_boundary()) {
+        // This frame's rows of /boundary/frame_position.
+        EXPECT_EQ(item.attrs.at("ItemType"), "HyperSlab");
+        const auto sel = numbers(item.all("DataItem").at(0)->text);
+        EXPECT_EQ(sel.size(), 6u);
+        if (sel.size() == 6) {
+          EXPECT_EQ(sel[0], k * boundary_count);
+          EXPECT_EQ(sel[4], boundary_count);
+        }
+        EXPECT_EQ(item.all("DataItem").at(1)->text, file + ":/boundary/frame_position");
+      } else {
+        EXPECT_EQ(item.text, file + ":/boundary/position");
+      }
     }
   }
   return steps.size();
@@ -469,6 +484,74 @@ TEST_F(Trajectory, BoundaryRoundTripKeepsWallAndDummyInOrder) {
     EXPECT_EQ(out.kind[i], expected.kind[i]) << i;
   }
   EXPECT_EQ(TrajectoryReader(path).num_frames(), 0u);
+}
+
+// A moving boundary: its positions at frame k (hashed, so every bit pattern is checked).
+std::vector<Vec3> moving_boundary_at(std::size_t k, std::size_t nb) {
+  std::vector<Vec3> out;
+  for (std::size_t i = 0; i < nb; ++i) {
+    const std::uint64_t key = 5000000 + 16 * (k * nb + i);
+    out.push_back({test::hashed_float(key), test::hashed_float(key + 1), test::hashed_float(key + 2)});
+  }
+  return out;
+}
+
+TEST_F(Trajectory, MovingBoundaryRoundTripWithEveryFrame) {
+  for (bool compress : {false, true}) {
+    const std::string path = file(compress ? "moving_z.h5" : "moving.h5");
+    TrajectoryWriterOptions opt;
+    opt.moving_boundary = true;
+    opt.compress = compress;
+    opt.chunk_particles = 16;
+    const std::size_t nb = fixture_boundary().counts().boundary();
+    {
+      TrajectoryWriter w(path, fixture_metadata(), fixture_boundary(), opt);
+      for (std::size_t k = 0; k < 5; ++k) {
+        TrajectoryFrame f = fixture_frame(k);
+        f.boundary_position = moving_boundary_at(k, nb);
+        w.write_frame(f);
+      }
+      // A frame without its boundary, or with the wrong count, is refused.
+      TrajectoryFrame f = fixture_frame(5);
+      EXPECT_THROW(w.write_frame(f), Error);
+      f.boundary_position = moving_boundary_at(5, nb - 1);
+      EXPECT_THROW(w.write_frame(f), Error);
+    }
+    // Continued after frame 2 (a resumed run): frames 3 and 4 are written anew, their boundary too.
+    {
+      TrajectoryWriter w = TrajectoryWriter::reopen(path, fixture_frame(2).step, opt);
+      for (std::size_t k = 3; k < 7; ++k) {
+        TrajectoryFrame f = fixture_frame(k);
+        f.boundary_position = moving_boundary_at(k + 100, nb);
+        w.write_frame(f);
+      }
+    }
+    const TrajectoryReader r(path);
+    EXPECT_TRUE(r.moving_boundary());
+    ASSERT_EQ(r.num_frames(), 7u);
+    for (std::size_t k = 0; k < 7; ++k) {
+      const TrajectoryFrame got = r.read_frame(k);
+      const std::vector<Vec3> want = moving_boundary_at(k < 3 ? k : k + 100, nb);
+      TrajectoryFrame expected = fixture_frame(k);
+      expected.boundary_position = want;
+      EXPECT_TRUE(frames_identical(got, expected)) << k;
+      ASSERT_EQ(got.boundary_position.size(), nb);
+      EXPECT_TRUE(test::same_bits(got.boundary_position.data(), want.data(), nb * sizeof(Vec3))) << k;
+      const HostParticles b = r.boundary_at(k);
+      EXPECT_TRUE(test::same_bits(b.position.data(), want.data(), nb * sizeof(Vec3))) << k;
+      EXPECT_EQ(b.kind, r.boundary().kind);
+    }
+    EXPECT_EQ(check_xdmf(path, r), 7u);
+  }
+  // A static file has none of it, and refuses boundary positions.
+  const std::string still = write_fixture("still.h5", 2);
+  const TrajectoryReader r(still);
+  EXPECT_FALSE(r.moving_boundary());
+  EXPECT_TRUE(r.read_frame(1).boundary_position.empty());
+  TrajectoryWriter w = TrajectoryWriter::reopen(still, fixture_frame(1).step);
+  TrajectoryFrame f = fixture_frame(2);
+  f.boundary_position = moving_boundary_at(0, 3);
+  EXPECT_THROW(w.write_frame(f), Error);
 }
 
 // --- writer rules ------------------------------------------------------------------------------

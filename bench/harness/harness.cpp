@@ -38,6 +38,7 @@ const std::vector<SuiteEntry>& suites() {
       {"scaling", "ms per step of FGN and MPS against fluid particles, with the FGN/MPS ratio (paper Fig. 10)", &run_scaling},
       {"accuracy", "run time against error of MPS and FGN settings; the Pareto front", &run_accuracy},
       {"kernels", "neighbour search, MLP, fused message passing and CG against the machine's limits", &run_kernels},
+      {"features", "cost of each optional stage: the dam collapse plain, with an obstacle, inflow and outflow, a moving container", &run_features},
   };
   return all;
 }

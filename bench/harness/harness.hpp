@@ -8,6 +8,8 @@
 //              reference; the Pareto front
 //   kernels    neighbour search, fused message passing, MLP throughput and CG iteration against the
 //              machine's measured limits (bandwidth, arithmetic peak)
+//   features   the cost of each optional stage: the dam collapse plain and with a static obstacle, an
+//              emitter and a sink, a moving container
 //
 // Timing rules (all suites): warm-up steps first, then per-step times taken on the host around a
 // step that ends with its work done on the device (the solvers synchronise; `time_steps` also
@@ -65,6 +67,7 @@ SuiteResult run_breakdown(const Options& options);
 SuiteResult run_scaling(const Options& options);
 SuiteResult run_accuracy(const Options& options);
 SuiteResult run_kernels(const Options& options);
+SuiteResult run_features(const Options& options);
 
 // The suites by name, in the order `fgn bench all` runs them.
 struct SuiteEntry {

@@ -54,6 +54,10 @@ int run_rollout(const RolloutOptions& o) {
   const TrajectoryReader run(o.run), ref(o.reference);
   FGN_EXPECTS(run.num_frames() > 0 && ref.num_frames() > 0, o.run, " or ", o.reference, " holds no frames");
   const HostParticles boundary = ref.boundary();
+  const bool moving = has_moving_boundaries(scene);
+  const BoundaryBodies bodies = moving ? build_boundary_bodies(scene) : BoundaryBodies{};
+  FGN_EXPECTS(!moving || bodies.position.size() == boundary.size(), o.reference, " has ", boundary.size(),
+              " boundary particles, the scene ", o.scene, " builds ", bodies.position.size());
   // η* = n0 from the ground truth's first frame (the scene's initial state).
   const TrajectoryFrame first = ref.read_frame(0);
   const HostParticles init = with_fluid(boundary, Span<const Vec3>(first.position.data(), first.size()),
@@ -80,9 +84,12 @@ int run_rollout(const RolloutOptions& o) {
     const TrajectoryFrame fr = run.read_frame(k), fg = ref.read_frame(j);
     const double c = chamfer_distance(Span<const Vec3>(fr.position.data(), fr.size()),
                                       Span<const Vec3>(fg.position.data(), fg.size()));
-    const FieldMetrics mr = field_metrics(scene, lattice, boundary, Span<const Vec3>(fr.position.data(), fr.size()),
+    // A moving boundary where the scene's motion has it at the frame's time, at its velocity.
+    const HostParticles& br = moving ? boundary_at_time(scene, bodies, fr.time) : boundary;
+    const HostParticles& bg = moving ? boundary_at_time(scene, bodies, fg.time) : boundary;
+    const FieldMetrics mr = field_metrics(scene, lattice, br, Span<const Vec3>(fr.position.data(), fr.size()),
                                           Span<const Vec3>(fr.velocity.data(), fr.size()));
-    const FieldMetrics mg = field_metrics(scene, lattice, boundary, Span<const Vec3>(fg.position.data(), fg.size()),
+    const FieldMetrics mg = field_metrics(scene, lattice, bg, Span<const Vec3>(fg.position.data(), fg.size()),
                                           Span<const Vec3>(fg.velocity.data(), fg.size()));
     std::fprintf(csv.get(), "%.6f,%lld,%lld,%.6e,%.6e,%.6e,%.6e,%.6e,%.6e,%.6e,%zu,%zu\n", ri.time,
                  static_cast<long long>(ri.step), static_cast<long long>(ref.frame_info(j).step), c,

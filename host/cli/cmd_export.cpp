@@ -33,17 +33,24 @@ void run_export_ply(const ExportCommand& c) {
   std::filesystem::create_directories(dir, ec);
   FGN_EXPECTS(!ec, "--out ", dir, ": cannot create the folder (", ec.message(), ")");
   const std::string prefix = c.prefix.empty() ? std::filesystem::path(c.run).stem().string() : c.prefix;
-  if (c.boundary) {
+  // A static boundary once; a moving one with every frame.
+  if (c.boundary && !run.moving_boundary()) {
     const std::string path = dir + "/" + prefix + "_boundary.ply";
     write_ply_boundary(path, run.boundary());
     std::printf("%s\n", path.c_str());
   }
   for (std::size_t k : frames) {
-    char name[32];
+    char name[40];
     std::snprintf(name, sizeof name, "_%05zu.ply", k);
     const std::string path = dir + "/" + prefix + name;
     write_ply_frame(path, run.read_frame(k));
     std::printf("%s\n", path.c_str());
+    if (c.boundary && run.moving_boundary()) {
+      std::snprintf(name, sizeof name, "_boundary_%05zu.ply", k);
+      const std::string bpath = dir + "/" + prefix + name;
+      write_ply_boundary(bpath, run.boundary_at(k));
+      std::printf("%s\n", bpath.c_str());
+    }
   }
 }
 
@@ -90,7 +97,7 @@ void add_export_command(CLI::App& app) {
   add_frame_options(ply, *c);
   ply->add_option("-o,--out", c->out, "Folder for the files (default: the working directory)");
   ply->add_option("--prefix", c->prefix, "File name prefix (default: the trajectory's name)");
-  ply->add_flag("--boundary", c->boundary, "Also write the wall and dummy particles (<prefix>_boundary.ply)");
+  ply->add_flag("--boundary", c->boundary, "Also write the wall and dummy particles (<prefix>_boundary.ply; a moving boundary with every frame, <prefix>_boundary_NNNNN.ply)");
   ply->callback([c] { run_export_ply(*c); });
   auto* gauges = cmd->add_subcommand("gauges", "CSV time series of gauges, one row per frame");
   add_frame_options(gauges, *c);

@@ -55,6 +55,9 @@ int run_generate(const GenerateOptions& o) {
   std::int64_t total_steps = 0;
   for (const std::string& path : o.scenes) {
     const Scene base = load_scene(path);
+    // Training data hold the boundary once, at rest (docs/dataset_format.md).
+    FGN_EXPECTS(!has_moving_boundaries(base), path,
+                ": a scene with moving boundaries cannot make training data (datasets store a static boundary)");
     for (int r = 0; r < o.repeat; ++r) {
       Job j{base, path};
       if (o.steps >= 0) j.scene.run.steps = o.steps;

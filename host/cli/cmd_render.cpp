@@ -116,6 +116,19 @@ void run_render(const RenderCommand& c) {
     }
   }
   const HostParticles boundary = run.boundary();
+  // A moving boundary: one camera for every frame, on the region the boundary covers in them, so
+  // that the motion shows.
+  if (run.moving_boundary() && !o.camera && boundary.size() > 0) {
+    Aabb box;
+    boundary.bounds(box.min, box.max);
+    for (std::size_t k : frames) {
+      Vec3 lo, hi;
+      run.boundary_at(k).bounds(lo, hi);
+      box.min = {std::min(box.min.x, lo.x), std::min(box.min.y, lo.y), std::min(box.min.z, lo.z)};
+      box.max = {std::max(box.max.x, hi.x), std::max(box.max.y, hi.y), std::max(box.max.z, hi.z)};
+    }
+    o.camera = default_camera(box, static_cast<double>(o.width) / o.height);
+  }
   const float l0 = static_cast<float>(run.metadata().l0);
   const std::string prefix = c.prefix.empty() ? std::filesystem::path(c.run).stem().string() : c.prefix;
   std::error_code ec;
@@ -129,7 +142,7 @@ void run_render(const RenderCommand& c) {
     std::snprintf(title, sizeof title, "%s (%s)  t = %.3f s  %zu fluid", run.metadata().scene.c_str(),
                   run.metadata().solver.c_str(), f.time, f.size());
     o.title = title;
-    const Image img = render_particles(f.position, values, boundary, l0, o);
+    const Image img = render_particles(f.position, values, run.moving_boundary() ? run.boundary_at(k) : boundary, l0, o);
     char name[64];
     std::snprintf(name, sizeof name, "_%05zu.png", k);
     const std::string path = c.out_dir + "/" + prefix + name;

@@ -67,6 +67,24 @@ double decimal(float f) { return std::strtod(detail::concat(std::setprecision(7)
 nlohmann::json vec_json(Vec3 v) { return nlohmann::json::array({decimal(v.x), decimal(v.y), decimal(v.z)}); }
 nlohmann::json box_json(const Aabb& b) { return {{"min", vec_json(b.min)}, {"max", vec_json(b.max)}}; }
 
+// "container: path of 5 keyframes", "obstacles[1]: rotation (steady)", … for each moving body.
+std::vector<std::string> motions_of(const Scene& s) {
+  const auto describe = [](const Motion& m) {
+    std::string d;
+    if (m.translation == Motion::Translation::path) d = "path of " + std::to_string(m.path.size()) + " keyframes";
+    if (m.translation == Motion::Translation::oscillation) d = "oscillation";
+    if (m.rotation != Motion::Rotation::none)
+      d += std::string(d.empty() ? "" : " + ") + (m.rotation == Motion::Rotation::steady ? "steady rotation" : "oscillating rotation");
+    return d;
+  };
+  std::vector<std::string> out;
+  if (s.container.present && s.container.motion.moves()) out.push_back("container: " + describe(s.container.motion));
+  for (std::size_t j = 0; j < s.obstacles.size(); ++j)
+    if (s.obstacles[j].motion.moves())
+      out.push_back("obstacles[" + std::to_string(j) + "]: " + describe(s.obstacles[j].motion));
+  return out;
+}
+
 std::string source_of_particles(const Scene& s) {
   return s.particles_file ? "file " + *s.particles_file : std::string("geometry");
 }
@@ -89,6 +107,7 @@ void print_text(const SceneInfo& info) {
             << " kg/m^3, viscosity " << s.physics.viscosity << " m^2/s, gravity " << vec(s.physics.gravity) << "\n"
             << "solver:      " << (s.solver.type == SolverSettings::Type::mps ? "mps" : "fgn") << ", "
             << s.run.steps << " steps, a frame every " << s.output.every << "\n";
+  for (const std::string& m : motions_of(s)) std::cout << "moving:      " << m << "\n";
   if (info.have_constants) {
     const LatticeConstants& k = info.constants;
     const double l0 = s.physics.l0;
@@ -120,6 +139,7 @@ void print_json(const SceneInfo& info) {
       {"steps", s.run.steps},
   };
   if (c.fluid > 0) j["fluid_bounds"] = box_json(info.fluid);
+  j["moving"] = motions_of(s);
   if (info.have_constants) {
     const LatticeConstants& k = info.constants;
     const double l0 = s.physics.l0;

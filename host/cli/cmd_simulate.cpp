@@ -66,14 +66,16 @@ std::string default_log(const std::string& trajectory) {
 // The shipped model: models/fgn_default.h5 of the source tree.
 std::string default_model() { return std::string(source_dir()) + "/models/fgn_default.h5"; }
 
-void write_state(TrajectoryWriter& writer, const ParticleSet& ps, std::int64_t step, double time) {
+// A frame of the run; with moving boundaries the boundary's positions too.
+void write_state(TrajectoryWriter& writer, const ParticleSet& ps, std::int64_t step, double time, bool moving) {
   const std::size_t first = ps.fluid_begin(), n = ps.fluid_count();
   const auto x = ps.position.to_host(), u = ps.velocity.to_host();
   const auto p = ps.pressure.to_host(), nd = ps.number_density.to_host();
   const auto id = ps.id.to_host();
   writer.write_frame(step, time, Span<const Vec3>(x.data() + first, n), Span<const Vec3>(u.data() + first, n),
                      Span<const float>(p.data() + first, n), Span<const float>(nd.data() + first, n),
-                     Span<const std::uint32_t>(id.data() + first, n));
+                     Span<const std::uint32_t>(id.data() + first, n),
+                     moving ? Span<const Vec3>(x.data(), ps.boundary_count()) : Span<const Vec3>());
 }
 
 // What the loop needs of a solver; one adapter per solver.
@@ -327,6 +329,8 @@ int run_simulation(const SimulateOptions& o) {
   TrajectoryWriterOptions wopt;
   wopt.overwrite = o.overwrite;
   wopt.compress = o.compress;
+  const bool moving = has_moving_boundaries(scene);
+  wopt.moving_boundary = moving;
   TrajectoryWriter writer = resuming ? TrajectoryWriter::reopen(out, resumed.state.step, wopt)
                                      : TrajectoryWriter(out, meta, initial, wopt);
   // A checkpoint left next to a trajectory just replaced (or removed) belongs to another run: resuming
@@ -350,7 +354,7 @@ int run_simulation(const SimulateOptions& o) {
       std::fprintf(stderr, "  resuming from step %lld (t = %g s) of %s; %zu frames kept\n",
                    static_cast<long long>(resumed.state.step), run->time(), ckpt_path.c_str(), writer.frames_written());
   }
-  if (!resuming) write_state(writer, run->particles(), 0, 0.0);
+  if (!resuming) write_state(writer, run->particles(), 0, 0.0, moving);
   const OutputFile log_file =
       resuming ? continue_log(log_path, resumed.state.step, run->log_header()) : open_output(log_path, "the step log");
   std::FILE* log = log_file.get();
@@ -394,7 +398,7 @@ int run_simulation(const SimulateOptions& o) {
       }
       run->log_row(log);
       const bool frame_due = step % scene.output.every == 0 || step == scene.run.steps;
-      if (frame_due) write_state(writer, run->particles(), step, run->time());
+      if (frame_due) write_state(writer, run->particles(), step, run->time(), moving);
       if (o.checkpoint_every > 0 && (step % o.checkpoint_every == 0 || step == scene.run.steps)) save_checkpoint();
       std::ostringstream detail;
       detail << "t=" << run->time() << " s, " << run->progress() << ", max|u| " << run->max_speed() << " m/s, fluid "
@@ -402,7 +406,7 @@ int run_simulation(const SimulateOptions& o) {
       if (run->removed() > 0) detail << " (" << run->removed() << " removed)";
       progress.update(step, detail.str());
       if (interrupted) {
-        if (!frame_due) write_state(writer, run->particles(), step, run->time());
+        if (!frame_due) write_state(writer, run->particles(), step, run->time(), moving);
         save_checkpoint();
         progress.finish();
         std::fprintf(stderr, "fgn simulate: interrupted at step %lld; %zu frames are in %s\n",
@@ -415,7 +419,7 @@ int run_simulation(const SimulateOptions& o) {
     progress.finish();
     // The solver is back at the last good state: keep it as the trajectory's last frame.
     if (run->steps_taken() % scene.output.every != 0)
-      write_state(writer, run->particles(), run->steps_taken(), run->time());
+      write_state(writer, run->particles(), run->steps_taken(), run->time(), moving);
     std::signal(SIGINT, previous);
     std::fprintf(stderr, "fgn simulate: %s\n  %zu frames (the last one the last good state, step %lld) are in %s\n",
                  e.what(), writer.frames_written(), static_cast<long long>(run->steps_taken()), out.c_str());

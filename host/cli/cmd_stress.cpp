@@ -70,6 +70,7 @@ nlohmann::json run_json(const StressRun& r, const StressBounds& b) {
           {"max_over_top", r.max_over_top},
           {"max_speed", r.max_speed},
           {"energy_growth", r.energy_growth},
+          {"energy_checked", r.energy_checked},
           {"max_interior_density_deviation", r.max_interior_density_deviation},
           {"count_conserved", r.count_conserved},
           {"verdict", r.verdict(b)},
@@ -88,7 +89,7 @@ std::string table_row(const StressRun& r, const StressBounds& b) {
   return "| " + r.scene + " | " + r.solver + " | " + num(1e3 * r.dt) + " | " + steps + " | " +
          std::to_string(r.fluid_initial) + " → " + std::to_string(r.fluid_final) + ", " + std::to_string(r.removed) +
          " | " + std::to_string(r.max_outside) + " | " + std::to_string(r.max_over_top) + " | " + num(r.max_speed) + " | " +
-         num(r.energy_growth, "%.4f") + " | " +
+         (r.energy_checked ? num(r.energy_growth, "%.4f") : std::string("n/a (moving walls)")) + " | " +
          num(r.max_interior_density_deviation, "%.4f") + " | " +
          num(r.steps_done ? 1e3 * r.seconds / static_cast<double>(r.steps_done) : 0.0) + " | " + result + " |\n";
 }
@@ -152,7 +153,8 @@ void run(const StressOptions& o) {
       scenes.push_back(small_tank());
     } else {
       for (const char* f : {"dam_collapse_4k", "dam_collapse_30k", "water_fall_25k", "hydrostatic_tank",
-                            "reference_dam_col_4k", "reference_water_box", "bunny_obstacle", "viscous_bunnies"})
+                            "reference_dam_col_4k", "reference_water_box", "bunny_obstacle", "viscous_bunnies",
+                            "moving_container", "sloshing_tank"})
         scenes.push_back(load_scene(std::string(source_dir()) + "/scenes/" + f + ".json"));
     }
     const std::int64_t steps = o.steps > 0 ? o.steps : (o.quick ? 100 : 10000);

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "fgn/mesh.hpp"
+#include "fgn/motion.hpp"
 #include "fgn/particles.hpp"
 #include "fgn/vec3.hpp"
 
@@ -76,6 +77,7 @@ struct Obstacle {
   bool outside = false;
   int wall_layers = 2;    // >= 1
   int dummy_layers = 2;   // >= 0
+  Motion motion;          // prescribed motion (none: static)
 };
 
 struct Container {
@@ -84,6 +86,7 @@ struct Container {
   int wall_layers = 2;    // >= 1
   int dummy_layers = 2;   // >= 0
   bool open_top = true;   // no lid: the side walls end at the interior's top face
+  Motion motion;          // prescribed motion (none: static)
 };
 
 // Settings of the MPS solver (DESIGN.md §3). Radii in units of l0.
@@ -171,6 +174,26 @@ struct Scene {
   std::optional<std::string> particles_file;
 };
 
+// Moving boundaries: the container (when it moves) and then the moving obstacles in order are the
+// scene's moving bodies 1, 2, …; at most max_moving_bodies of them.
+inline constexpr std::size_t max_moving_bodies = 16;
+std::vector<Motion> moving_bodies(const Scene& scene);
+bool has_moving_boundaries(const Scene& scene);
+
+// The boundary particles of a scene as build_particles places them at t = 0 (same order), each with
+// its moving body (0: static, k: moving_bodies(scene)[k − 1]). Where a moving body's lattice point
+// coincides with another shape's, the point belongs to the shape built first (the container, then
+// the obstacles in order).
+struct BoundaryBodies {
+  std::vector<Vec3> position;
+  std::vector<ParticleKind> kind;
+  std::vector<std::uint8_t> body;
+};
+BoundaryBodies build_boundary_bodies(const Scene& scene);
+// The scene's boundary at time t (s), with the moving bodies' particles placed and at their bodies'
+// velocities (the solvers' placement, on the host), from its build_boundary_bodies().
+HostParticles boundary_at_time(const Scene& scene, const BoundaryBodies& bodies, double t);
+
 // Fluid particles the scene's emitters let in over the first `steps` steps.
 std::size_t emitted_in_steps(const Scene& scene, std::int64_t steps);
 
@@ -188,7 +211,8 @@ HostParticles build_particles(const Scene& scene);
 
 // The region particles must stay in: the scene's domain, or the bounds of the boundary particles
 // grown by 4 l0 on x, y and below and by their own height (at least 4 l0) above, so that an open-top
-// splash is not removed at once; with no boundary particles, the fluid bounds grown by 10 l0.
+// splash is not removed at once; with no boundary particles, the fluid bounds grown by 10 l0. The
+// bounds of a moving body are those it sweeps over its whole motion.
 Aabb scene_domain(const Scene& scene, const HostParticles& particles);
 
 // Reads a reference scene (.npz with arrays pos (N,3) float32, vel (N,3) float32, ptype (N,) int64

@@ -60,6 +60,7 @@ struct StressRun {
   std::size_t max_over_top = 0;   // worst check (splashes over an open top; not a failure)
   double max_speed = 0;
   double energy_growth = 0;       // max over checks of (E − E0) / (N |g| h̄)
+  bool energy_checked = true;     // false where moving boundaries do work on the fluid (no bound then)
   double max_interior_density_deviation = 0;
   bool count_conserved = true;    // fluid + removed == initial fluid at every check
   std::vector<StressCheck> checks;

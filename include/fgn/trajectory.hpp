@@ -1,6 +1,6 @@
 // Trajectory files: the fluid particles of a run, frame by frame, in one HDF5 file, plus an XDMF
-// sidecar so ParaView opens the run directly. The static boundary (wall and dummy particles) is
-// stored once. The layout is documented in docs/trajectory_format.md.
+// sidecar so ParaView opens the run directly. The boundary (wall and dummy particles) is stored
+// once, and for a scene with moving boundaries also its positions with every frame. The layout is documented in docs/trajectory_format.md.
 //
 // Kill safety: a run killed at any moment (SIGKILL included) leaves a file from which every frame
 // whose write_frame() had returned reads back exactly. The writer uses HDF5 SWMR (single writer,
@@ -48,6 +48,9 @@ struct TrajectoryFrame {
   std::vector<float> pressure;              // Pa
   std::vector<float> number_density;        // MPS number density (dimensionless)
   std::vector<std::uint32_t> id;            // persistent particle id
+  // Moving boundaries only: every boundary particle's position at this frame (stored order); empty
+  // for a static boundary.
+  std::vector<Vec3> boundary_position;      // m
   std::size_t size() const { return position.size(); }
 };
 
@@ -63,6 +66,9 @@ struct TrajectoryWriterOptions {
   // Keep the XDMF sidecar up to date (rewritten after every frame: about 2.3 KB of XML per frame
   // written so far). Off, no sidecar is written; TrajectoryReader::write_xdmf() makes one later.
   bool xdmf = true;
+  // Store the boundary's positions with every frame (a scene with moving boundaries): write_frame()
+  // then takes them, the boundary passed to the constructor being the positions at t = 0.
+  bool moving_boundary = false;
 };
 
 // Path of the XDMF sidecar of a trajectory: the path with its extension replaced by ".xdmf".
@@ -95,9 +101,11 @@ class TrajectoryWriter {
 
   // Appends a frame of N = position.size() fluid particles (N may differ between frames and may be
   // 0); all spans must have N elements, in host memory. `step` must increase from frame to frame and
-  // `time` must be finite. After a failure the writer accepts no further frames.
+  // `time` must be finite. `boundary_position`: every boundary particle's position when the file
+  // stores a moving boundary, else empty. After a failure the writer accepts no further frames.
   void write_frame(std::int64_t step, double time, Span<const Vec3> position, Span<const Vec3> velocity,
-                   Span<const float> pressure, Span<const float> number_density, Span<const std::uint32_t> id);
+                   Span<const float> pressure, Span<const float> number_density, Span<const std::uint32_t> id,
+                   Span<const Vec3> boundary_position = {});
   void write_frame(const TrajectoryFrame& frame);
 
   std::size_t frames_written() const;
@@ -139,8 +147,13 @@ class TrajectoryReader {
   TrajectoryFrameInfo frame_info(std::size_t k) const;
   // Frame k (0-based); fgn::Error when k >= num_frames() or the data cannot be read.
   TrajectoryFrame read_frame(std::size_t k) const;
-  // The stored wall and dummy particles, in their stored order, with zero velocities.
+  // The stored wall and dummy particles, in their stored order, with zero velocities (at t = 0 when
+  // the boundary moves).
   HostParticles boundary() const;
+  // Whether the file stores the boundary with every frame (a run with moving boundaries).
+  bool moving_boundary() const;
+  // The boundary at frame k: boundary() with the frame's positions when it moves.
+  HostParticles boundary_at(std::size_t k) const;
   const std::string& path() const;
   // (Re)writes the XDMF sidecar at trajectory_xdmf_path(path()) for the frames this reader sees,
   // the same text the writer makes: after renaming a trajectory (the sidecar refers to the file by

@@ -33,7 +33,7 @@ run_opts=(--solver mps --backend cpu --quiet)
 kill_after_checkpoint() {
   local before
   before=$(stat -c %i run.ckpt.h5 2> /dev/null || echo none)
-  "$fgn" simulate tank.json "${run_opts[@]}" --checkpoint-every 25 "$@" 2> run_err.txt &
+  "$fgn" simulate "$scene_file" "${run_opts[@]}" --checkpoint-every 25 "$@" 2> run_err.txt &
   local pid=$!
   while kill -0 "$pid" 2> /dev/null; do
     local now
@@ -52,6 +52,7 @@ kill_after_checkpoint() {
   return 1
 }
 
+scene_file=tank.json
 kills=0
 if kill_after_checkpoint -o run.h5; then kills=$((kills + 1)); fi
 for _ in 1 2 3 4; do
@@ -86,4 +87,23 @@ cmp -s run_steps.csv ref_steps.csv || fail "the step log differs from the refere
 # A fresh run over the trajectory removes the checkpoint of the run it replaces.
 "$fgn" simulate tank.json "${run_opts[@]}" --steps 10 -o run.h5 --overwrite
 [ ! -e run.ckpt.h5 ] || fail "the checkpoint of a replaced trajectory was left next to the new one"
+
+# A moving container: killed once after a checkpoint, resumed; its walls too equal the uninterrupted run's.
+cat > moving.json <<'JSON'
+{
+  "name": "ckpt_moving",
+  "physics": {"l0": 0.05, "dt": 0.002},
+  "container": {"min": [0.025, 0.025, 0.025], "max": [0.725, 0.275, 0.625],
+                "motion": {"oscillation": {"amplitude": [0.03, 0, 0], "period": 0.5}}},
+  "fluid": [{"shape": "box", "min": [0.025, 0.025, 0.025], "max": [0.725, 0.275, 0.225]}],
+  "run": {"steps": 600},
+  "output": {"every": 5}
+}
+JSON
+"$fgn" simulate moving.json "${run_opts[@]}" -o moving_ref.h5
+rm -f run.h5 run.ckpt.h5 run.xdmf run_steps.csv
+scene_file=moving.json
+kill_after_checkpoint -o run.h5 || fail "the moving run finished before it could be killed"
+"$fgn" simulate moving.json "${run_opts[@]}" --checkpoint-every 25 --resume run.h5
+"$compare" run.h5 moving_ref.h5 || fail "the resumed moving-container trajectory differs from the uninterrupted one"
 echo "checkpoint_kill: ok"

@@ -57,6 +57,22 @@ cat > bunny.json <<JSON
  "fluid": [{"min": [0.225, 0.225, 0.825], "max": [0.825, 0.825, 1.125]}], "run": {"steps": 5}}
 JSON
 "$fgn" simulate bunny.json --backend cpu -o bunny.h5 --quiet
+# A moving container: its walls are stored with every frame, drawn and exported where they were.
+cat > moving.json <<'JSON'
+{"physics": {"l0": 0.05, "dt": 0.002},
+ "container": {"min": [0.025, 0.025, 0.025], "max": [0.525, 0.275, 0.525],
+               "motion": {"path": [[0, 0, 0, 0], [0.1, 0.05, 0, 0]]}},
+ "fluid": [{"min": [0.025, 0.025, 0.025], "max": [0.525, 0.275, 0.175]}], "run": {"steps": 20}, "output": {"every": 10}}
+JSON
+"$fgn" simulate moving.json --backend cpu -o moving.h5 --quiet --checkpoint-every 10
+"$fgn" render moving.h5 --frames 0,-1 --out moving_pictures --width 160 --height 96 > /dev/null
+"$fgn" export ply moving.h5 --boundary -o moving_ply > /dev/null
+[ -s moving_ply/moving_boundary_00000.ply ] && [ -s moving_ply/moving_boundary_00002.ply ] ||
+  fail "export ply wrote no moving boundary per frame"
+cmp -s moving_ply/moving_boundary_00000.ply moving_ply/moving_boundary_00002.ply && fail "the moving boundary did not move"
+"$fgn" simulate moving.json --backend cpu --quiet --checkpoint-every 10 --resume moving.h5
+expect_error_early() { "$@" > /dev/null 2> err.txt && fail "'$*' was accepted"; grep -q -- "moving boundaries" err.txt || fail "'$*': $(cat err.txt)"; }
+expect_error_early "$fgn" generate moving.json --steps 5 --backend cpu -o moving_labels.h5 --quiet
 "$fgn" bench breakdown kernels --quick --backend cpu -o bench --quiet
 for f in bench/results.json bench/results.md; do [ -s "$f" ] || fail "bench did not write $f"; done
 grep -q '"breakdown"' bench/results.json && grep -q '"kernels"' bench/results.json || fail "bench results miss a suite"

@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
                          : !same_bytes(a.pressure, b.pressure)          ? "pressures"
                          : !same_bytes(a.number_density, b.number_density) ? "number densities"
                          : !same_bytes(a.id, b.id)                      ? "ids"
+                         : !same_bytes(a.boundary_position, b.boundary_position) ? "boundary positions"
                                                                         : nullptr;
       if (what) {
         std::fprintf(stderr, "frame %zu (step %lld in %s, %lld in %s): the %s differ\n", k,

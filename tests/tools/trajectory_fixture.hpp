@@ -92,7 +92,9 @@ inline bool frames_identical(const TrajectoryFrame& a, const TrajectoryFrame& b)
          same_bits(a.velocity.data(), b.velocity.data(), n * sizeof(Vec3)) &&
          same_bits(a.pressure.data(), b.pressure.data(), n * sizeof(float)) &&
          same_bits(a.number_density.data(), b.number_density.data(), n * sizeof(float)) &&
-         same_bits(a.id.data(), b.id.data(), n * sizeof(std::uint32_t));
+         same_bits(a.id.data(), b.id.data(), n * sizeof(std::uint32_t)) &&
+         a.boundary_position.size() == b.boundary_position.size() &&
+         same_bits(a.boundary_position.data(), b.boundary_position.data(), a.boundary_position.size() * sizeof(Vec3));
 }
 
 }  // namespace fgn::test

@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "fgn/config.hpp"
+#include "fgn/motion.hpp"
 #include "fgn/particles.hpp"
 #include "fgn/vec3.hpp"
 
@@ -153,6 +154,25 @@ struct ClampSpeedOp {
     if (!(s > limit)) return 0u;
     u[first + r] = (limit / std::sqrt(norm2(w))) * w;
     return 1u;
+  }
+};
+
+// Moving boundaries: boundary particle r of moving body b = body[r] ≥ 1 is placed by pose[b − 1] from
+// where the scene built it and takes the body's velocity there; static particles (b = 0) stay.
+struct MoveBoundaryOp {
+  static constexpr int max_bodies = 16;
+  const Vec3* reference;
+  const std::uint8_t* body;
+  Vec3* x;
+  Vec3* u;
+  RigidPose pose[max_bodies];
+  FGN_HD void operator()(std::uint32_t r) const {
+    const std::uint32_t b = body[r];
+    if (b == 0) return;
+    const RigidPose& p = pose[b - 1];
+    const Vec3 at = p.place(reference[r]);
+    x[r] = at;
+    u[r] = p.velocity_at(at);
   }
 };
 

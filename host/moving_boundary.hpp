@@ -1,0 +1,32 @@
+// Moving boundaries for both solvers: the particles of the scene's moving bodies placed at a time,
+// from where the scene builds them (include/fgn/motion.hpp). Private to host/.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "fgn/buffer.hpp"
+#include "fgn/context.hpp"
+#include "fgn/motion.hpp"
+#include "fgn/particles.hpp"
+#include "fgn/scene.hpp"
+
+namespace fgn {
+
+class MovingBoundary {
+ public:
+  // Nothing to do (active() false) for a scene without moving bodies. Otherwise the scene's boundary
+  // is built again to find each particle's body; fgn::Error when the particle set's boundary is not
+  // the scene's (a different count).
+  MovingBoundary(Context& ctx, const Scene& scene, const ParticleSet& ps);
+  bool active() const { return !motions_.empty(); }
+  // Places the moving bodies' particles of ps at time t (s), with their velocities (enqueued).
+  void place(Context& ctx, ParticleSet& ps, double t) const;
+
+ private:
+  std::vector<Motion> motions_;
+  Buffer<Vec3> reference_;
+  Buffer<std::uint8_t> body_;
+};
+
+}  // namespace fgn
