@@ -8,6 +8,7 @@ packages=(
   build-essential cmake ninja-build pkg-config
   libhdf5-dev zlib1g-dev libeigen3-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libbenchmark-dev
+  libopenmpi-dev openmpi-bin
 )
 packages+=("$@")
 

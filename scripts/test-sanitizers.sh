@@ -9,7 +9,7 @@ cd "$(dirname "$0")/.."
 ./scripts/install-deps.sh clang libclang-rt-dev libomp-dev
 build=${FGN_SANITIZE_BUILD_DIR:-build-sanitize}
 seconds=${FGN_FUZZ_SECONDS:-60}
-CC=clang CXX=clang++ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DFGN_ENABLE_CUDA=OFF \
+CC=clang CXX=clang++ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DFGN_ENABLE_CUDA=OFF -DFGN_ENABLE_MPI=OFF \
   -DFGN_SANITIZE=ON -DFGN_FUZZ=ON -DFGN_BUILD_BENCHMARKS=OFF
 cmake --build "$build" -j"$(nproc)"
 

@@ -1,0 +1,84 @@
+// Domain decomposition over MPI ranks (docs/distributed.md): the communicator, slabs along one axis
+// balanced on the particle distribution, migration of particles to the rank that owns their
+// position, and ghost copies of the particles near a rank's slab. MPI itself (mpi.h) appears only in
+// host/communicator_mpi.cpp; a build without MPI has a one-rank communicator with the same interface,
+// so everything here runs (as one rank) everywhere.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "fgn/span.hpp"
+#include "fgn/vec3.hpp"
+
+namespace fgn::dist {
+
+// Whether this build has MPI.
+bool mpi_available();
+
+class Communicator {
+ public:
+  // All processes of the run (MPI_COMM_WORLD; one rank without MPI or outside mpirun). MPI must have
+  // been initialised (dist::Environment) when the build has it.
+  static Communicator world();
+  int rank() const { return rank_; }
+  int size() const { return size_; }
+
+  double sum(double v) const;
+  std::uint64_t sum(std::uint64_t v) const;
+  double max(double v) const;
+  // The element-wise sum over ranks (every rank passes the same length).
+  std::vector<std::uint64_t> sum(const std::vector<std::uint64_t>& v) const;
+  // Personalised all-to-all: send[r] goes to rank r; returns what each rank sent here, by rank.
+  std::vector<std::vector<std::uint8_t>> exchange(const std::vector<std::vector<std::uint8_t>>& send) const;
+  void barrier() const;
+
+ private:
+  Communicator(int rank, int size) : rank_(rank), size_(size) {}
+  int rank_ = 0, size_ = 1;
+};
+
+// MPI initialisation for the life of a process (MPI_Init_thread, MPI_Finalize); nothing without MPI.
+class Environment {
+ public:
+  Environment(int& argc, char**& argv);
+  ~Environment();
+  Environment(const Environment&) = delete;
+  Environment& operator=(const Environment&) = delete;
+};
+
+// One particle as it travels between ranks.
+struct Particle {
+  Vec3 x, u;
+  float pressure = 0, number_density = 0;
+  std::uint32_t id = 0;
+};
+
+// Slabs along `axis`: rank r owns coordinates in [cuts[r], cuts[r + 1]); cuts[0] = −∞ and
+// cuts[size] = +∞, so every position has an owner.
+struct SlabDecomposition {
+  int axis = 0;
+  std::vector<float> cuts;
+  int ranks() const { return static_cast<int>(cuts.size()) - 1; }
+  int owner(Vec3 x) const;
+  float lo(int r) const { return cuts[static_cast<std::size_t>(r)]; }
+  float hi(int r) const { return cuts[static_cast<std::size_t>(r) + 1]; }
+
+  // Cuts at the quantiles of all ranks' positions along `axis`, so that each rank owns an equal share
+  // to within the particles of one histogram bin (1/65536 of the extent); collective. The traffic is
+  // the histogram, not the particles.
+  static constexpr std::size_t histogram_bins = 65536;
+  static SlabDecomposition balanced(const Communicator& comm, Span<const Vec3> local, int axis);
+};
+
+// Sends every particle of `owned` that lies outside this rank's slab to its owner and appends those
+// that arrive; collective. The particles kept stay in their order, the arrivals follow by rank.
+void migrate(const Communicator& comm, const SlabDecomposition& slabs, std::vector<Particle>& owned);
+
+// Copies of the other ranks' particles within `width` of this rank's slab (along the slab axis),
+// in rank order; collective.
+std::vector<Particle> gather_ghosts(const Communicator& comm, const SlabDecomposition& slabs,
+                                    const std::vector<Particle>& owned, float width);
+
+}  // namespace fgn::dist

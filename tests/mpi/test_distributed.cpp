@@ -1,0 +1,182 @@
+// The domain decomposition under mpirun (1, 2 and 4 ranks, tests/CMakeLists.txt): balanced slabs,
+// migration that neither loses nor duplicates a particle while particles wander across several
+// slabs, and ghosts equal to a brute-force selection from every rank's particles. Every rank runs
+// every test; a test fails on every rank when it fails on one.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <random>
+#include <vector>
+
+#include "fgn/distributed.hpp"
+
+namespace fgn::dist {
+namespace {
+
+// Every rank's particles, on every rank (through exchange: everyone sends everything to everyone).
+std::vector<Particle> all_particles(const Communicator& comm, const std::vector<Particle>& mine) {
+  std::vector<std::uint8_t> bytes(mine.size() * sizeof(Particle));
+  if (!mine.empty()) std::memcpy(bytes.data(), mine.data(), bytes.size());
+  const std::vector<std::vector<std::uint8_t>> send(static_cast<std::size_t>(comm.size()), bytes);
+  std::vector<Particle> out;
+  for (const auto& b : comm.exchange(send)) {
+    const std::size_t n = b.size() / sizeof(Particle), at = out.size();
+    out.resize(at + n);
+    if (n > 0) std::memcpy(out.data() + at, b.data(), b.size());
+  }
+  return out;
+}
+
+std::vector<std::uint32_t> sorted_ids(const std::vector<Particle>& ps) {
+  std::vector<std::uint32_t> ids;
+  for (const Particle& p : ps) ids.push_back(p.id);
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
+
+// Rank r starts with the particles of ids ≡ r (mod size), uniform in the box [0, 4] × [0, 1]².
+std::vector<Particle> scattered(const Communicator& comm, std::uint32_t total, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<float> ux(0.f, 4.f), u1(0.f, 1.f);
+  std::vector<Particle> mine;
+  for (std::uint32_t i = 0; i < total; ++i) {
+    Particle p;
+    p.x = {ux(rng), u1(rng), u1(rng)};
+    p.u = {u1(rng), 0.f, 0.f};
+    p.pressure = static_cast<float>(i);
+    p.id = i;
+    if (static_cast<int>(i % static_cast<std::uint32_t>(comm.size())) == comm.rank()) mine.push_back(p);
+  }
+  return mine;
+}
+
+// ctest names the rank count it launched (FGN_EXPECT_RANKS), so a run that fell back to one rank
+// does not pass for a parallel one.
+TEST(Distributed, RunsOnTheRanksLaunched) {
+  const char* expected = std::getenv("FGN_EXPECT_RANKS");
+  if (!expected) GTEST_SKIP() << "FGN_EXPECT_RANKS not set";
+  EXPECT_TRUE(mpi_available() || std::atoi(expected) == 1);
+  EXPECT_EQ(Communicator::world().size(), std::atoi(expected));
+}
+
+TEST(Distributed, ReductionsAndExchange) {
+  const Communicator comm = Communicator::world();
+  EXPECT_EQ(comm.sum(static_cast<std::uint64_t>(comm.rank() + 1)),
+            static_cast<std::uint64_t>(comm.size() * (comm.size() + 1) / 2));
+  EXPECT_DOUBLE_EQ(comm.max(static_cast<double>(comm.rank())), comm.size() - 1.0);
+  const std::vector<std::uint64_t> v = comm.sum(std::vector<std::uint64_t>{1, static_cast<std::uint64_t>(comm.rank())});
+  EXPECT_EQ(v[0], static_cast<std::uint64_t>(comm.size()));
+  // Rank r sends r + s bytes of value r to rank s.
+  std::vector<std::vector<std::uint8_t>> send(static_cast<std::size_t>(comm.size()));
+  for (int s = 0; s < comm.size(); ++s) send[static_cast<std::size_t>(s)].assign(static_cast<std::size_t>(comm.rank() + s), static_cast<std::uint8_t>(comm.rank()));
+  const auto got = comm.exchange(send);
+  for (int r = 0; r < comm.size(); ++r) {
+    EXPECT_EQ(got[static_cast<std::size_t>(r)].size(), static_cast<std::size_t>(r + comm.rank()));
+    for (std::uint8_t b : got[static_cast<std::size_t>(r)]) EXPECT_EQ(b, r);
+  }
+}
+
+TEST(Distributed, BalancedSlabsShareTheParticles) {
+  const Communicator comm = Communicator::world();
+  const std::uint32_t total = 20000;
+  std::vector<Particle> mine = scattered(comm, total, 1);
+  std::vector<Vec3> x;
+  for (const Particle& p : mine) x.push_back(p.x);
+  const SlabDecomposition slabs = SlabDecomposition::balanced(comm, {x.data(), x.size()}, 0);
+  ASSERT_EQ(slabs.ranks(), comm.size());
+  for (int r = 1; r < comm.size(); ++r) EXPECT_LE(slabs.lo(r), slabs.hi(r));
+  migrate(comm, slabs, mine);
+  // Uniform over 4 m in 65,536 bins: about 0.3 particles a bin, so every share is within a few.
+  const double share = static_cast<double>(total) / comm.size();
+  EXPECT_NEAR(static_cast<double>(mine.size()), share, 0.002 * total) << "rank " << comm.rank();
+  for (const Particle& p : mine) EXPECT_EQ(slabs.owner(p.x), comm.rank());
+}
+
+TEST(Distributed, MigrationNeitherLosesNorDuplicates) {
+  const Communicator comm = Communicator::world();
+  const std::uint32_t total = 5000;
+  std::vector<Particle> mine = scattered(comm, total, 2);
+  const std::vector<Particle> start = all_particles(comm, mine);
+  std::vector<Vec3> x;
+  for (const Particle& p : mine) x.push_back(p.x);
+  SlabDecomposition slabs = SlabDecomposition::balanced(comm, {x.data(), x.size()}, 0);
+  std::mt19937_64 rng(100 + static_cast<std::uint64_t>(comm.rank()));
+  std::normal_distribution<float> jump(0.f, 1.f);  // about a slab width at 4 ranks: crossings of several slabs
+  for (int round = 0; round < 20; ++round) {
+    for (Particle& p : mine) p.x.x += jump(rng);
+    migrate(comm, slabs, mine);
+    for (const Particle& p : mine) ASSERT_EQ(slabs.owner(p.x), comm.rank());
+    ASSERT_EQ(comm.sum(static_cast<std::uint64_t>(mine.size())), total);
+    if (round == 10) {  // rebalance on the shifted distribution
+      x.clear();
+      for (const Particle& p : mine) x.push_back(p.x);
+      slabs = SlabDecomposition::balanced(comm, {x.data(), x.size()}, 0);
+      migrate(comm, slabs, mine);
+    }
+  }
+  const std::vector<Particle> end = all_particles(comm, mine);
+  EXPECT_EQ(sorted_ids(end), sorted_ids(start));
+  // Each particle arrives with its fields: the pressure still carries its id.
+  for (const Particle& p : mine) EXPECT_EQ(p.pressure, static_cast<float>(p.id));
+}
+
+TEST(Distributed, GhostsAreTheOtherRanksParticlesNearTheSlab) {
+  const Communicator comm = Communicator::world();
+  std::vector<Particle> mine = scattered(comm, 4000, 3);
+  std::vector<Vec3> x;
+  for (const Particle& p : mine) x.push_back(p.x);
+  const SlabDecomposition slabs = SlabDecomposition::balanced(comm, {x.data(), x.size()}, 0);
+  migrate(comm, slabs, mine);
+  for (const float width : {0.f, 0.155f, 2.5f}) {  // none, a Laplacian radius at l0 = 0.05 m, beyond a neighbour
+    const std::vector<Particle> ghosts = gather_ghosts(comm, slabs, mine, width);
+    std::vector<Particle> expected;
+    const float lo = slabs.lo(comm.rank()), hi = slabs.hi(comm.rank());
+    for (const Particle& p : all_particles(comm, mine))
+      if (slabs.owner(p.x) != comm.rank() && p.x.x >= lo - width && p.x.x < hi + width) expected.push_back(p);
+    EXPECT_EQ(sorted_ids(ghosts), sorted_ids(expected)) << "width " << width;
+    if (comm.size() == 1) {
+      EXPECT_TRUE(ghosts.empty());
+    }
+  }
+}
+
+TEST(Distributed, EmptyRanksAndNoParticles) {
+  const Communicator comm = Communicator::world();
+  std::vector<Particle> mine;
+  std::vector<Vec3> x;
+  const SlabDecomposition none = SlabDecomposition::balanced(comm, {x.data(), x.size()}, 2);
+  EXPECT_EQ(none.ranks(), comm.size());
+  migrate(comm, none, mine);
+  EXPECT_TRUE(mine.empty());
+  // All particles on rank 0 at one point: they stay together on one rank.
+  if (comm.rank() == 0)
+    for (std::uint32_t i = 0; i < 10; ++i) mine.push_back({{1.f, 1.f, 1.f}, {}, 0.f, 0.f, i});
+  for (const Particle& p : mine) x.push_back(p.x);
+  const SlabDecomposition one = SlabDecomposition::balanced(comm, {x.data(), x.size()}, 0);
+  migrate(comm, one, mine);
+  EXPECT_EQ(comm.sum(static_cast<std::uint64_t>(mine.size())), 10u);
+  EXPECT_TRUE(mine.empty() || mine.size() == 10u);
+}
+
+}  // namespace
+}  // namespace fgn::dist
+
+// MPI around the tests; only rank 0 prints the test log (every rank runs every test, and a failure
+// on any rank fails the process, so mpirun reports it).
+int main(int argc, char** argv) {
+  fgn::dist::Environment mpi(argc, argv);
+  ::testing::InitGoogleTest(&argc, argv);
+  const fgn::dist::Communicator comm = fgn::dist::Communicator::world();
+  if (comm.rank() != 0) {
+    auto& listeners = ::testing::UnitTest::GetInstance()->listeners();
+    delete listeners.Release(listeners.default_result_printer());
+  }
+  const int rc = RUN_ALL_TESTS();
+  // Every rank's verdict: the run passes only when all ranks passed.
+  const std::uint64_t failed = comm.sum(static_cast<std::uint64_t>(rc != 0 ? 1 : 0));
+  if (comm.rank() == 0 && failed > 0) std::fprintf(stderr, "fgn_mpi_tests: %llu ranks failed\n", static_cast<unsigned long long>(failed));
+  return failed > 0 ? 1 : 0;
+}
