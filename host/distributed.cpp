@@ -104,7 +104,7 @@ void migrate(const Communicator& comm, const SlabDecomposition& slabs, std::vect
 }
 
 std::vector<Particle> gather_ghosts(const Communicator& comm, const SlabDecomposition& slabs,
-                                    const std::vector<Particle>& owned, float width) {
+                                    const std::vector<Particle>& owned, float width, std::vector<int>* source) {
   FGN_EXPECTS(slabs.ranks() == comm.size(), "distributed: ", slabs.ranks(), " slabs for ", comm.size(), " ranks");
   FGN_EXPECTS(width >= 0.f, "distributed: ghost width must not be negative, got ", width);
   std::vector<std::vector<std::uint8_t>> send(static_cast<std::size_t>(comm.size()));
@@ -117,7 +117,12 @@ std::vector<Particle> gather_ghosts(const Communicator& comm, const SlabDecompos
     }
   }
   std::vector<Particle> ghosts;
-  for (const auto& bytes : comm.exchange(send)) unpack(bytes, ghosts);
+  if (source) source->clear();
+  const auto received = comm.exchange(send);
+  for (std::size_t r = 0; r < received.size(); ++r) {
+    unpack(received[r], ghosts);
+    if (source) source->resize(ghosts.size(), static_cast<int>(r));
+  }
   return ghosts;
 }
 

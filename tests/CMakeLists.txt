@@ -54,17 +54,17 @@ if(FGN_FUZZ)
   add_subdirectory(fuzz)
 endif()
 
-# The MPI domain decomposition under mpirun with 1, 2 and 4 ranks (CPU; --oversubscribe, so 4 ranks
-# run on a 2-core machine).
+# The MPI domain decomposition and the distributed MPS solver under mpirun with 1, 2 and 4 ranks
+# (CPU; --oversubscribe, so 4 ranks run on a 2-core machine, yielding when idle).
 if(FGN_HAVE_MPI)
   add_executable(fgn_mpi_tests ${CMAKE_CURRENT_SOURCE_DIR}/mpi/test_distributed.cpp)
   target_link_libraries(fgn_mpi_tests PRIVATE fgn_core GTest::gtest)
   foreach(ranks 1 2 4)
-    add_test(NAME Mpi.DecompositionOn${ranks}Ranks
+    add_test(NAME Mpi.On${ranks}Ranks
              COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} --oversubscribe ${MPIEXEC_PREFLAGS}
                      $<TARGET_FILE:fgn_mpi_tests> ${MPIEXEC_POSTFLAGS})
     # OpenMPI refuses to start as root (CI containers) without these.
-    set_tests_properties(Mpi.DecompositionOn${ranks}Ranks PROPERTIES TIMEOUT 300
-      ENVIRONMENT "FGN_EXPECT_RANKS=${ranks};OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
+    set_tests_properties(Mpi.On${ranks}Ranks PROPERTIES TIMEOUT 300
+      ENVIRONMENT "FGN_EXPECT_RANKS=${ranks};OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_mpi_yield_when_idle=1")
   endforeach()
 endif()

@@ -77,8 +77,8 @@ struct SlabDecomposition {
 void migrate(const Communicator& comm, const SlabDecomposition& slabs, std::vector<Particle>& owned);
 
 // Copies of the other ranks' particles within `width` of this rank's slab (along the slab axis),
-// in rank order; collective.
+// in rank order; collective. `source` (optional) receives each ghost's rank.
 std::vector<Particle> gather_ghosts(const Communicator& comm, const SlabDecomposition& slabs,
-                                    const std::vector<Particle>& owned, float width);
+                                    const std::vector<Particle>& owned, float width, std::vector<int>* source = nullptr);
 
 }  // namespace fgn::dist

@@ -1,6 +1,7 @@
 // The domain decomposition under mpirun (1, 2 and 4 ranks, tests/CMakeLists.txt): balanced slabs,
 // migration that neither loses nor duplicates a particle while particles wander across several
-// slabs, and ghosts equal to a brute-force selection from every rank's particles. Every rank runs
+// slabs, ghosts equal to a brute-force selection from every rank's particles, and the distributed
+// MPS solver against the single-rank one. Every rank runs
 // every test; a test fails on every rank when it fails on one.
 #include <gtest/gtest.h>
 
@@ -11,7 +12,11 @@
 #include <random>
 #include <vector>
 
+#include "fgn/context.hpp"
 #include "fgn/distributed.hpp"
+#include "fgn/distributed_mps.hpp"
+#include "fgn/mps.hpp"
+#include "fgn/scene.hpp"
 
 namespace fgn::dist {
 namespace {
@@ -159,6 +164,52 @@ TEST(Distributed, EmptyRanksAndNoParticles) {
   migrate(comm, one, mine);
   EXPECT_EQ(comm.sum(static_cast<std::uint64_t>(mine.size())), 10u);
   EXPECT_TRUE(mine.empty() || mine.size() == 10u);
+}
+
+// A dam collapse in a long narrow tank: 512 fluid particles, the column at the left end, so the
+// front crosses the slabs of 2 and 4 ranks.
+const char* dam_json = R"({"physics": {"l0": 0.05, "dt": 0.002},
+  "container": {"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.625]},
+  "fluid": [{"min": [0.025, 0.025, 0.025], "max": [0.825, 0.225, 0.425]}]})";
+
+// The distributed solver equals MpsSolver: every particle once, at the same place to within the
+// rounding of sums taken in another order (neighbour lists, the CG's dot products).
+TEST(DistributedMps, EqualsTheSingleRankSolver) {
+  const Communicator comm = Communicator::world();
+  const Scene scene = parse_scene(dam_json, "dam.json");
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cpu);
+  MpsSolver single(ctx, scene, initial);
+  DistributedMpsSolver multi(comm, scene, 0, 25);  // rebalanced twice on the way
+  const int steps = 60;
+  for (int k = 0; k < steps; ++k) {
+    single.step();
+    multi.step();
+  }
+  const std::vector<Particle> all = multi.gather_fluid();
+  const HostParticles h = single.particles().to_host();
+  std::vector<std::uint32_t> ids(h.size());
+  single.particles().id.copy_to_host(ids.data());
+  ASSERT_EQ(all.size(), h.counts().fluid);
+  EXPECT_EQ(multi.last_stats().fluid, h.counts().fluid);
+  std::vector<std::size_t> row(initial.size(), 0);
+  for (std::size_t i = h.counts().boundary(); i < h.size(); ++i) row[ids[i]] = i;
+  double worst_x = 0, worst_u = 0, moved = 0;
+  for (std::size_t k = 0; k < all.size(); ++k) {
+    ASSERT_EQ(all[k].id, initial.counts().boundary() + k);  // each fluid id once
+    const std::size_t i = row[all[k].id];
+    worst_x = std::max(worst_x, static_cast<double>(norm(all[k].x - h.position[i])));
+    worst_u = std::max(worst_u, static_cast<double>(norm(all[k].u - h.velocity[i])));
+    moved = std::max(moved, static_cast<double>(norm(all[k].x - initial.position[all[k].id])));
+  }
+  EXPECT_LT(worst_x, 1e-5) << comm.size() << " ranks";  // 1 rank: 7e-8 m, 2: 4e-7 m, 4: 7e-7 m
+  EXPECT_LT(worst_u, 1e-3) << comm.size() << " ranks";
+  EXPECT_GT(moved, 0.05);  // the column did collapse
+  EXPECT_GT(multi.last_stats().cg_iterations, 0);
+  EXPECT_TRUE(multi.last_stats().cg_converged);
+  if (comm.rank() == 0)
+    std::printf("distributed MPS on %d ranks after %d steps: max |dx| %.3g m, max |du| %.3g m/s\n", comm.size(), steps,
+                worst_x, worst_u);
 }
 
 }  // namespace

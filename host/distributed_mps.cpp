@@ -1,0 +1,405 @@
+// The MPS step over MPI ranks (include/fgn/distributed_mps.hpp): the operations of
+// detail/mps_ops.hpp on each rank's owned and ghost particles, and the conjugate-gradient recurrence
+// of host/conjugate_gradient.cpp over the ranks' owned rows.
+#include "fgn/distributed_mps.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <unordered_map>
+
+#include "fgn/context.hpp"
+#include "fgn/detail/conjugate_gradient.hpp"
+#include "fgn/detail/mps_ops.hpp"
+#include "fgn/detail/parallel.hpp"
+#include "fgn/detail/particle_ops.hpp"
+#include "fgn/error.hpp"
+#include "fgn/neighbor_search.hpp"
+
+namespace fgn {
+namespace {
+
+float along(Vec3 x, int axis) { return axis == 0 ? x.x : axis == 1 ? x.y : x.z; }
+
+// Values of the rows this rank holds but does not own, from the ranks that own them.
+struct Halo {
+  std::vector<std::vector<std::uint32_t>> send_rows;  // per rank: my owned rows it wants, in its order
+  std::vector<std::vector<std::uint32_t>> recv_rows;  // per rank: my rows it owns, in the same order
+  void exchange(const dist::Communicator& comm, double* v) const {
+    std::vector<std::vector<std::uint8_t>> send(send_rows.size());
+    for (std::size_t s = 0; s < send_rows.size(); ++s) {
+      send[s].resize(send_rows[s].size() * sizeof(double));
+      for (std::size_t k = 0; k < send_rows[s].size(); ++k)
+        std::memcpy(send[s].data() + k * sizeof(double), &v[send_rows[s][k]], sizeof(double));
+    }
+    const auto got = comm.exchange(send);
+    for (std::size_t s = 0; s < recv_rows.size(); ++s) {
+      FGN_EXPECTS(got[s].size() == recv_rows[s].size() * sizeof(double), "distributed MPS: rank ", s, " sent ",
+                  got[s].size() / sizeof(double), " halo values, expected ", recv_rows[s].size());
+      for (std::size_t k = 0; k < recv_rows[s].size(); ++k)
+        std::memcpy(&v[recv_rows[s][k]], got[s].data() + k * sizeof(double), sizeof(double));
+    }
+  }
+};
+
+std::vector<std::uint8_t> bytes_of(const std::vector<std::uint32_t>& v) {
+  std::vector<std::uint8_t> b(v.size() * sizeof(std::uint32_t));
+  if (!v.empty()) std::memcpy(b.data(), v.data(), b.size());
+  return b;
+}
+
+}  // namespace
+
+struct DistributedMpsSolver::Impl {
+  dist::Communicator comm;
+  Scene scene;
+  MpsSettings settings;
+  LatticeConstants lattice;
+  detail::mps::Coefficients c;
+  Aabb domain;
+  int axis, rebalance_every;
+  float ghost_width;
+  dist::SlabDecomposition slabs;
+  std::vector<dist::Particle> owned;
+  HostParticles boundary_all;                  // the scene's wall and dummy particles; id = index
+  std::vector<std::uint32_t> boundary_local;   // this rank's: indices into boundary_all, dummy first
+  std::vector<float> boundary_pressure;        // per local boundary particle (CG warm start)
+  std::uint32_t nd_local = 0;
+  Context ctx{Backend::cpu};
+  CellGrid boundary_grid{MemorySpace::host}, fluid_grid{MemorySpace::host};
+  NeighborList list_n{MemorySpace::host}, list_star{MemorySpace::host};
+  std::vector<Vec3> x, u, accel, dv;
+  std::vector<ParticleKind> kind;
+  std::vector<float> p, nden, divergence, vals;
+  std::vector<std::uint32_t> id, cols, row_len;
+  std::vector<std::uint8_t> unknown;
+  std::vector<double> diag, rhs, solution;
+  std::int64_t steps = 0;
+  std::uint64_t removed = 0;
+  DistributedMpsStats stats;
+
+  Impl(const dist::Communicator& cm, const Scene& s, int ax, int every)
+      : comm(cm), scene(s), settings(s.solver.mps), axis(ax), rebalance_every(every) {
+    FGN_EXPECTS(s.emitters.empty() && s.sinks.empty(), s.name, ": the distributed MPS solver has no emitters or sinks yet");
+    FGN_EXPECTS(!has_moving_boundaries(s), s.name, ": the distributed MPS solver has no moving boundaries yet");
+    const HostParticles initial = build_particles(s);
+    lattice = initial_lattice_constants(initial, s.physics.l0, settings.re_number_density, settings.re_laplacian);
+    c = detail::mps::make_coefficients(s, lattice);
+    domain = scene_domain(s, initial);
+    ghost_width = distributed_ghost_width_l0 * s.physics.l0;
+    const std::size_t nb = initial.counts().boundary();
+    for (std::size_t i = 0; i < nb; ++i) boundary_all.push_back(initial.position[i], Vec3{}, initial.kind[i]);
+    // An interleaved first share, then the balanced slabs.
+    for (std::size_t i = nb; i < initial.size(); ++i)
+      if (static_cast<int>((i - nb) % static_cast<std::size_t>(comm.size())) == comm.rank())
+        owned.push_back({initial.position[i], initial.velocity[i], 0.f, 0.f, static_cast<std::uint32_t>(i)});
+    const GridSpec spec = make_grid(domain.min, domain.max, c.re_lap);
+    boundary_grid.set_spec(spec);
+    fluid_grid.set_spec(spec);
+    rebalance();
+    stats.fluid = comm.sum(static_cast<std::uint64_t>(owned.size()));
+  }
+
+  // Slabs on the present distribution, the particles to their owners, this rank's boundary.
+  void rebalance() {
+    std::vector<Vec3> xs;
+    xs.reserve(owned.size());
+    for (const dist::Particle& q : owned) xs.push_back(q.x);
+    slabs = dist::SlabDecomposition::balanced(comm, {xs.data(), xs.size()}, axis);
+    dist::migrate(comm, slabs, owned);
+    const float lo = slabs.lo(comm.rank()) - ghost_width, hi = slabs.hi(comm.rank()) + ghost_width;
+    std::vector<float> old_pressure(boundary_all.size(), 0.f);
+    for (std::size_t k = 0; k < boundary_local.size(); ++k) old_pressure[boundary_local[k]] = boundary_pressure[k];
+    boundary_local.clear();
+    nd_local = 0;
+    for (std::size_t i = 0; i < boundary_all.size(); ++i) {  // dummy then wall, as boundary_all
+      const float a = along(boundary_all.position[i], axis);
+      if (a < lo || a >= hi) continue;
+      boundary_local.push_back(static_cast<std::uint32_t>(i));
+      if (boundary_all.kind[i] == ParticleKind::dummy) ++nd_local;
+    }
+    boundary_pressure.assign(boundary_local.size(), 0.f);
+    for (std::size_t k = 0; k < boundary_local.size(); ++k) boundary_pressure[k] = old_pressure[boundary_local[k]];
+    std::vector<Vec3> bx;
+    bx.reserve(boundary_local.size());
+    for (std::uint32_t i : boundary_local) bx.push_back(boundary_all.position[i]);
+    boundary_grid.bin_async(ctx, {bx.data(), bx.size()}, 0);
+  }
+
+  void remove_outside() {
+    const Vec3 lo = domain.min, hi = domain.max;
+    const std::size_t before = owned.size();
+    owned.erase(std::remove_if(owned.begin(), owned.end(),
+                               [&](const dist::Particle& q) {
+                                 const Vec3 v = q.x;
+                                 return !(v.x >= lo.x && v.x <= hi.x && v.y >= lo.y && v.y <= hi.y && v.z >= lo.z && v.z <= hi.z);
+                               }),
+                owned.end());
+    removed += comm.sum(static_cast<std::uint64_t>(before - owned.size()));
+  }
+
+  // The halo of the solver rows [0, ns) whose particles this rank holds but does not own.
+  Halo build_halo(std::uint32_t nb, std::uint32_t nf_own, const std::vector<int>& source,
+                  std::vector<std::uint32_t>& owned_rows) const {
+    const auto ranks = static_cast<std::size_t>(comm.size());
+    Halo h;
+    h.send_rows.resize(ranks);
+    h.recv_rows.resize(ranks);
+    std::vector<std::vector<std::uint32_t>> want(ranks);
+    std::unordered_map<std::uint32_t, std::uint32_t> row_of_id;
+    owned_rows.clear();
+    const std::uint32_t n = static_cast<std::uint32_t>(x.size());
+    for (std::uint32_t i = nd_local; i < n; ++i) {
+      const std::uint32_t r = i - nd_local;
+      int owner;
+      if (i < nb) owner = slabs.owner(x[i]);                               // walls: by position
+      else if (i < nb + nf_own) owner = comm.rank();                       // owned fluid
+      else owner = source[i - nb - nf_own];                                // ghost fluid: its sender
+      if (owner == comm.rank()) {
+        owned_rows.push_back(r);
+        row_of_id.emplace(id[i], r);
+      } else {
+        want[static_cast<std::size_t>(owner)].push_back(id[i]);
+        h.recv_rows[static_cast<std::size_t>(owner)].push_back(r);
+      }
+    }
+    std::vector<std::vector<std::uint8_t>> send(ranks);
+    for (std::size_t s = 0; s < ranks; ++s) send[s] = bytes_of(want[s]);
+    const auto asked = comm.exchange(send);
+    for (std::size_t s = 0; s < ranks; ++s) {
+      const std::size_t k = asked[s].size() / sizeof(std::uint32_t);
+      for (std::size_t j = 0; j < k; ++j) {
+        std::uint32_t wanted;
+        std::memcpy(&wanted, asked[s].data() + j * sizeof(std::uint32_t), sizeof wanted);
+        const auto it = row_of_id.find(wanted);
+        FGN_EXPECTS(it != row_of_id.end(), "distributed MPS: rank ", s, " asked rank ", comm.rank(), " for particle ",
+                    wanted, ", which it does not own");
+        h.send_rows[s].push_back(it->second);
+      }
+    }
+    return h;
+  }
+
+  // MpsSolver's recurrence (host/conjugate_gradient.cpp) on the owned rows; the other rows' entries
+  // of x, u and m come from their owners before each product.
+  detail::CgResult solve(const detail::SparseRowsView& a, const std::vector<std::uint32_t>& rows, const Halo& halo,
+                         double* xs) const {
+    const std::size_t ns = a.rows;
+    std::vector<double> r(ns, 0), uu(ns, 0), w(ns, 0), m(ns, 0), nn(ns, 0), z(ns, 0), q(ns, 0), s(ns, 0), pp(ns, 0),
+        dinv(ns, 1.0);
+    const detail::CgVectors v{r.data(), uu.data(), w.data(), m.data(), nn.data(), z.data(), q.data(), s.data(),
+                              pp.data(), dinv.data(), nullptr, nullptr, nullptr, nullptr};
+    const auto spmv = [&](double* in, double* out) {
+      halo.exchange(comm, in);
+      for (std::uint32_t i : rows) out[i] = detail::spmv_row(a, i, in);
+    };
+    const double* b = rhs.data();
+    spmv(xs, nn.data());
+    double bb = 0, g = 0, d = 0, rr = 0;
+    for (std::uint32_t i : rows) {
+      dinv[i] = settings.cg_jacobi ? 1.0 / a.diag[i] : 1.0;
+      r[i] = b[i] - nn[i];
+      uu[i] = dinv[i] * r[i];
+      bb += b[i] * b[i];
+    }
+    spmv(uu.data(), w.data());
+    for (std::uint32_t i : rows) {
+      m[i] = dinv[i] * w[i];
+      g += r[i] * uu[i];
+      d += w[i] * uu[i];
+      rr += r[i] * r[i];
+    }
+    bb = comm.sum(bb);
+    std::vector<detail::CgScalars> sc(static_cast<std::size_t>(settings.cg_max_iterations) + 2);
+    sc[0] = {comm.sum(g), comm.sum(d), comm.sum(rr), 0.0};
+    const double tol2 = settings.cg_tolerance * settings.cg_tolerance;
+    const double threshold2 = settings.cg_relative ? tol2 * bb : tol2;
+    int done = sc[0].rho <= threshold2 ? 1 : 0;
+    int it = 0;
+    while (!done) {
+      spmv(m.data(), nn.data());
+      double alpha, beta;
+      if (!detail::cg_step_lengths(sc.data(), it, alpha, beta)) {
+        done = 3;
+        break;
+      }
+      g = d = rr = 0;
+      for (std::uint32_t i : rows) {
+        const detail::CgSums cs = detail::cg_update_row(v, i, alpha, beta, xs);
+        g += cs.gamma;
+        d += cs.delta;
+        rr += cs.rho;
+      }
+      sc[static_cast<std::size_t>(it)].alpha = alpha;
+      sc[static_cast<std::size_t>(it) + 1] = {comm.sum(g), comm.sum(d), comm.sum(rr), 0.0};
+      ++it;
+      if (sc[static_cast<std::size_t>(it)].rho <= threshold2) done = 1;
+      else if (it >= settings.cg_max_iterations) done = 2;
+    }
+    spmv(xs, nn.data());
+    double res2 = 0;
+    for (std::uint32_t i : rows) res2 += (b[i] - nn[i]) * (b[i] - nn[i]);
+    detail::CgResult out;
+    out.iterations = it;
+    out.converged = done == 1;
+    out.b_norm = std::sqrt(bb);
+    out.residual_norm = std::sqrt(comm.sum(res2));
+    out.relative_residual = out.b_norm > 0 ? out.residual_norm / out.b_norm : 0.0;
+    return out;
+  }
+
+  void step() {
+    if (steps > 0 && steps % 10 == 0) remove_outside();  // FluidBookkeeping's schedule
+    if (rebalance_every > 0 && steps > 0 && steps % rebalance_every == 0) rebalance();
+    const std::vector<dist::Particle> before = owned;
+    std::vector<int> source;
+    const std::vector<dist::Particle> ghosts = dist::gather_ghosts(comm, slabs, owned, ghost_width, &source);
+
+    // Local particles: this rank's boundary (dummy, wall), its fluid, the ghosts.
+    const auto nb = static_cast<std::uint32_t>(boundary_local.size());
+    const auto nf_own = static_cast<std::uint32_t>(owned.size());
+    const auto nf = static_cast<std::uint32_t>(owned.size() + ghosts.size());
+    const std::uint32_t n = nb + nf, nd = nd_local, n_solve = n - nd;
+    x.resize(n);
+    u.resize(n);
+    kind.resize(n);
+    p.resize(n);
+    nden.resize(n);
+    id.resize(n);
+    for (std::uint32_t k = 0; k < nb; ++k) {
+      const std::uint32_t i = boundary_local[k];
+      x[k] = boundary_all.position[i];
+      u[k] = Vec3{};
+      kind[k] = boundary_all.kind[i];
+      p[k] = boundary_pressure[k];
+      nden[k] = 0.f;
+      id[k] = i;
+    }
+    for (std::uint32_t k = 0; k < nf; ++k) {
+      const dist::Particle& q = k < nf_own ? owned[k] : ghosts[k - nf_own];
+      x[nb + k] = q.x;
+      u[nb + k] = q.u;
+      kind[nb + k] = ParticleKind::fluid;
+      p[nb + k] = q.pressure;
+      nden[nb + k] = q.number_density;
+      id[nb + k] = q.id;
+    }
+    accel.resize(nf);
+    dv.resize(nf);
+
+    // Step 1: viscosity at xⁿ, advection (owned and ghost fluid alike).
+    const Span<const Vec3> fluid_x(x.data() + nb, nf);
+    fluid_grid.bin_async(ctx, fluid_x, nb);
+    find_neighbors(ctx, {fluid_x, nb}, c.re_lap, {&boundary_grid, &fluid_grid}, list_n);
+    const detail::mps::NeighborRows rows_n{list_n.offsets().data(), list_n.indices().data()};
+    detail::parallel_for(ctx, nf, detail::mps::ViscosityOp{c, x.data(), u.data(), rows_n, nb, accel.data()});
+    detail::parallel_for(ctx, nf, detail::mps::AdvectOp{c.dt, x.data(), u.data(), accel.data(), nb});
+
+    // Step 2: neighbours at x*, collision.
+    fluid_grid.bin_async(ctx, fluid_x, nb);
+    find_neighbors(ctx, {Span<const Vec3>(x.data() + nd, n_solve), nd}, c.re_lap, {&boundary_grid, &fluid_grid},
+                   list_star);
+    const detail::mps::NeighborRows star{list_star.offsets().data(), list_star.indices().data()};
+    const std::uint32_t fluid_row0 = nb - nd;
+    detail::parallel_for(ctx, nf,
+                         detail::mps::CollisionOp{c, x.data(), u.data(), kind.data(), star, nb, fluid_row0, dv.data()});
+    detail::parallel_for(ctx, nf, detail::mps::ApplyCollisionOp{c.dt, x.data(), u.data(), dv.data(), nb});
+
+    // Step 3: number density, free surface, divergence at x**.
+    divergence.resize(n_solve);
+    unknown.resize(n_solve);
+    detail::parallel_for(ctx, n_solve,
+                         detail::mps::DensityDivergenceOp{c, x.data(), u.data(), star, nd, nden.data(), divergence.data(),
+                                                          unknown.data()});
+
+    // Step 4: the pressure equation's rows, solved over the ranks' owned rows.
+    const std::size_t entries = list_star.num_entries();
+    cols.resize(std::max<std::size_t>(entries, 1));
+    vals.resize(std::max<std::size_t>(entries, 1));
+    row_len.resize(n_solve);
+    diag.resize(n_solve);
+    rhs.resize(n_solve);
+    solution.resize(n_solve);
+    const detail::mps::AssembleOp assemble{c,           x.data(),      kind.data(), nden.data(), divergence.data(),
+                                           unknown.data(), star,       nd,          cols.data(), vals.data(),
+                                           row_len.data(), diag.data(), rhs.data()};
+    detail::parallel_for_cpu(n_solve, assemble);
+    detail::parallel_for(ctx, n_solve,
+                         detail::mps::InitialGuessOp{p.data(), unknown.data(), nd, settings.cg_warm_start, solution.data()});
+    std::vector<std::uint32_t> owned_rows;
+    const Halo halo = build_halo(nb, nf_own, source, owned_rows);
+    const detail::SparseRowsView a{n_solve, star.offsets, row_len.data(), cols.data(), vals.data(), diag.data()};
+    const detail::CgResult cg = solve(a, owned_rows, halo, solution.data());
+
+    // Step 5: pressures (the owners' for the rows held as copies), gradient and correction of the
+    // owned fluid.
+    detail::parallel_for(ctx, n_solve, detail::mps::ScatterPressureOp{solution.data(), unknown.data(), nd, p.data()});
+    std::vector<double> pd(n_solve, 0.0);
+    for (std::uint32_t r : owned_rows) pd[r] = p[nd + r];
+    halo.exchange(comm, pd.data());
+    for (const auto& from : halo.recv_rows)
+      for (std::uint32_t r : from) p[nd + r] = static_cast<float>(pd[r]);
+    detail::parallel_for(ctx, nf_own,
+                         detail::mps::PressureGradientOp{c, x.data(), p.data(), star, nb, fluid_row0, accel.data()});
+    detail::parallel_for(ctx, nf_own, detail::mps::ApplyPressureOp{c.dt, x.data(), u.data(), accel.data(), nb});
+
+    // Health over every rank: a bad step is undone on all of them.
+    float speed = 0.f;
+    for (std::uint32_t k = 0; k < nf_own; ++k)
+      speed = std::max(speed, detail::HealthOp{x.data(), u.data(), nb}(k));
+    const double max_speed = comm.max(static_cast<double>(speed));
+    if (!(max_speed <= static_cast<double>(scene.solver.max_speed))) {
+      owned = before;
+      throw SimulationError(detail::concat("distributed MPS step ", steps + 1, ": ",
+                                           std::isfinite(max_speed) ? "a particle reached " : "a non-finite state (",
+                                           max_speed, std::isfinite(max_speed) ? " m/s, above solver.max_speed" : ")"),
+                            steps + 1);
+    }
+    for (std::uint32_t k = 0; k < nf_own; ++k) {
+      owned[k].x = x[nb + k];
+      owned[k].u = u[nb + k];
+      owned[k].pressure = p[nb + k];
+      owned[k].number_density = nden[nb + k];
+    }
+    for (std::uint32_t k = 0; k < nb; ++k) boundary_pressure[k] = p[k];
+    dist::migrate(comm, slabs, owned);
+    steps += 1;
+    stats.step = steps;
+    stats.cg_iterations = cg.iterations;
+    stats.cg_converged = cg.converged;
+    stats.cg_relative_residual = cg.relative_residual;
+    stats.max_speed = static_cast<float>(max_speed);
+    stats.fluid = comm.sum(static_cast<std::uint64_t>(owned.size()));
+    stats.removed = removed;
+  }
+};
+
+DistributedMpsSolver::DistributedMpsSolver(const dist::Communicator& comm, const Scene& scene, int axis,
+                                           int rebalance_every)
+    : impl_(std::make_unique<Impl>(comm, scene, axis, rebalance_every)) {}
+DistributedMpsSolver::~DistributedMpsSolver() = default;
+void DistributedMpsSolver::step() { impl_->step(); }
+std::int64_t DistributedMpsSolver::steps_taken() const { return impl_->steps; }
+double DistributedMpsSolver::time() const { return static_cast<double>(impl_->steps) * impl_->scene.physics.dt; }
+const DistributedMpsStats& DistributedMpsSolver::last_stats() const { return impl_->stats; }
+const LatticeConstants& DistributedMpsSolver::lattice() const { return impl_->lattice; }
+const dist::SlabDecomposition& DistributedMpsSolver::slabs() const { return impl_->slabs; }
+const std::vector<dist::Particle>& DistributedMpsSolver::owned() const { return impl_->owned; }
+
+std::vector<dist::Particle> DistributedMpsSolver::gather_fluid() const {
+  const dist::Communicator& comm = impl_->comm;
+  const auto& mine = impl_->owned;
+  std::vector<std::uint8_t> bytes(mine.size() * sizeof(dist::Particle));
+  if (!mine.empty()) std::memcpy(bytes.data(), mine.data(), bytes.size());
+  const std::vector<std::vector<std::uint8_t>> send(static_cast<std::size_t>(comm.size()), bytes);
+  std::vector<dist::Particle> all;
+  for (const auto& b : comm.exchange(send)) {
+    const std::size_t k = b.size() / sizeof(dist::Particle), at = all.size();
+    all.resize(at + k);
+    if (k > 0) std::memcpy(all.data() + at, b.data(), b.size());
+  }
+  std::sort(all.begin(), all.end(), [](const dist::Particle& a, const dist::Particle& b) { return a.id < b.id; });
+  return all;
+}
+
+}  // namespace fgn

@@ -1,0 +1,60 @@
+// The MPS solver over MPI ranks (docs/distributed.md), CPU backend: each rank owns the fluid
+// particles of its slab and the wall particles there, receives ghost copies of the fluid within
+// distributed_ghost_width_l0 of its slab once per step, runs the stages before the pressure solve
+// on owned and ghost particles alike (the ghosts' results, exact near the slab, are dropped), solves
+// the pressure equation with the same conjugate-gradient recurrence as MpsSolver over the ranks'
+// owned rows (ghost entries exchanged before every matrix-vector product, dot products summed over
+// ranks), then corrects and migrates its own particles. With one rank it is MpsSolver's step.
+//
+// Not yet: emitters and sinks, moving boundaries, the CUDA backend, reordering by cell.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "fgn/distributed.hpp"
+#include "fgn/mps_constants.hpp"
+#include "fgn/scene.hpp"
+
+namespace fgn {
+
+// Ghost depth, in l0: the dependence chain of the stages before the pressure solve (viscosity at
+// re_lap, collision, number density and divergence at re_n, the pressure equation's flags at re_lap)
+// plus a step's travel.
+inline constexpr float distributed_ghost_width_l0 = 11.5f;
+
+struct DistributedMpsStats {
+  std::int64_t step = 0;
+  int cg_iterations = 0;
+  bool cg_converged = true;
+  double cg_relative_residual = 0;
+  float max_speed = 0;          // over every rank's fluid
+  std::uint64_t fluid = 0;      // every rank's
+  std::uint64_t removed = 0;    // left the domain, every rank's
+};
+
+class DistributedMpsSolver {
+ public:
+  // Every rank passes the same scene; each builds it and keeps its share (collective). Slabs along
+  // `axis`, rebalanced every `rebalance_every` steps.
+  DistributedMpsSolver(const dist::Communicator& comm, const Scene& scene, int axis = 0, int rebalance_every = 100);
+  ~DistributedMpsSolver();
+
+  void step();  // collective; throws SimulationError (every rank) with the state of before the step
+  std::int64_t steps_taken() const;
+  double time() const;
+  const DistributedMpsStats& last_stats() const;
+  const LatticeConstants& lattice() const;
+  const dist::SlabDecomposition& slabs() const;
+  // This rank's fluid particles.
+  const std::vector<dist::Particle>& owned() const;
+  // Every rank's fluid particles sorted by id, on every rank (collective).
+  std::vector<dist::Particle> gather_fluid() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fgn
