@@ -1,6 +1,7 @@
 // The communicator over MPI (include/fgn/distributed.hpp): the only file that includes mpi.h.
 #include <mpi.h>
 
+#include <cstdlib>
 #include <limits>
 
 #include "fgn/distributed.hpp"
@@ -104,8 +105,14 @@ void Communicator::barrier() const {
   if (size_ > 1) check(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier");
 }
 
+void Communicator::abort(int code) const {
+  if (initialised()) MPI_Abort(MPI_COMM_WORLD, code);
+  std::exit(code);
+}
+
 Environment::Environment(int& argc, char**& argv) {
   if (initialised()) return;
+  if (!std::getenv("OMPI_COMM_WORLD_SIZE") && !std::getenv("PMI_SIZE") && !std::getenv("PMIX_RANK")) return;
   int provided = 0;
   check(MPI_Init_thread(&argc, &argv, MPI_THREAD_FUNNELED, &provided), "MPI_Init_thread");
 }

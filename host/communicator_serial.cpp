@@ -1,5 +1,7 @@
 // The communicator of a build without MPI: one rank (include/fgn/distributed.hpp).
 #include "fgn/distributed.hpp"
+#include <cstdlib>
+
 #include "fgn/error.hpp"
 
 namespace fgn::dist {
@@ -15,6 +17,7 @@ std::vector<std::vector<std::uint8_t>> Communicator::exchange(const std::vector<
   return send;
 }
 void Communicator::barrier() const {}
+void Communicator::abort(int code) const { std::exit(code); }
 Environment::Environment(int&, char**&) {}
 Environment::~Environment() = default;
 

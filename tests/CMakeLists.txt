@@ -67,4 +67,9 @@ if(FGN_HAVE_MPI)
     set_tests_properties(Mpi.On${ranks}Ranks PROPERTIES TIMEOUT 300
       ENVIRONMENT "FGN_EXPECT_RANKS=${ranks};OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_mpi_yield_when_idle=1")
   endforeach()
+  add_test(NAME Mpi.SimulateOn2Ranks
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/mpi_simulate.sh $<TARGET_FILE:fgn>
+                   $<TARGET_FILE:fgn_test_trajectory_compare> ${MPIEXEC_EXECUTABLE} ${CMAKE_BINARY_DIR}/cli_mpi_simulate)
+  set_tests_properties(Mpi.SimulateOn2Ranks PROPERTIES TIMEOUT 600
+    ENVIRONMENT "OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_mpi_yield_when_idle=1")
 endif()

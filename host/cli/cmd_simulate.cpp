@@ -19,6 +19,8 @@
 #include "fgn/build_info.hpp"
 #include "fgn/checkpoint.hpp"
 #include "fgn/context.hpp"
+#include "fgn/distributed.hpp"
+#include "fgn/distributed_mps.hpp"
 #include "fgn/error.hpp"
 #include "fgn/fgn_solver.hpp"
 #include "fgn/mps.hpp"
@@ -235,6 +237,118 @@ OutputFile continue_log(const std::string& path, std::int64_t last_step, const c
   return f;
 }
 
+// Runs `f` on rank 0 and tells every rank whether it failed: an error there (an existing file, a
+// full disk) then stops all ranks together instead of leaving them waiting.
+template <class F>
+void on_root(const dist::Communicator& comm, F&& f) {
+  std::string error;
+  if (comm.rank() == 0) {
+    try {
+      f();
+    } catch (const std::exception& e) {
+      error = e.what();
+    }
+  }
+  if (comm.sum(static_cast<std::uint64_t>(error.empty() ? 0 : 1)) > 0)
+    throw Error(comm.rank() == 0 ? error : "rank 0 failed (its message says why)");
+}
+
+// The same run over the ranks of mpirun (docs/distributed.md): the distributed MPS solver, rank 0
+// writing the trajectory (every rank's fluid, by id) and the step log.
+int run_distributed(const SimulateOptions& o, const Scene& scene, const std::string& solver, Backend backend,
+                    const dist::Communicator& comm) {
+  FGN_EXPECTS(solver == "mps", "fgn simulate under mpirun (", comm.size(),
+              " ranks): only the MPS solver runs over several ranks so far (--solver mps)");
+  FGN_EXPECTS(backend == Backend::cpu, "fgn simulate under mpirun (", comm.size(),
+              " ranks): the distributed solver runs on the CPU backend so far (--backend cpu)");
+  FGN_EXPECTS(o.resume.empty() && o.checkpoint_every <= 0, "fgn simulate under mpirun (", comm.size(),
+              " ranks): checkpoints (--checkpoint-every, --resume) are not available over several ranks yet");
+  FGN_EXPECTS(!o.guard, "fgn simulate under mpirun: --guard is not available over several ranks yet");
+  const std::string out = o.out.empty() ? default_output(scene) : o.out;
+  const std::string log_path = o.log.empty() ? default_log(out) : o.log;
+  DistributedMpsSolver run(comm, scene);
+  const HostParticles initial = build_particles(scene);  // the boundary the file stores
+  std::unique_ptr<TrajectoryWriter> writer;
+  OutputFile log;
+  on_root(comm, [&] {
+    TrajectoryMetadata meta;
+    meta.scene = scene.name;
+    meta.solver = "mps";
+    meta.backend = detail::concat("cpu, ", comm.size(), " MPI ranks");
+    meta.git_commit = git_commit();
+    meta.l0 = scene.physics.l0;
+    meta.dt = scene.physics.dt;
+    meta.density = scene.physics.density;
+    meta.viscosity = scene.physics.viscosity;
+    meta.gravity = scene.physics.gravity;
+    TrajectoryWriterOptions wopt;
+    wopt.overwrite = o.overwrite;
+    wopt.compress = o.compress;
+    writer = std::make_unique<TrajectoryWriter>(out, meta, initial, wopt);
+    log = open_output(log_path, "the step log");
+    std::fprintf(log.get(), "step,time_s,cg_iterations,cg_converged,cg_relative_residual,max_speed,fluid,removed\n");
+  });
+  const auto frame = [&] {
+    const std::vector<dist::Particle> all = run.gather_fluid();
+    on_root(comm, [&] {
+      std::vector<Vec3> x, u;
+      std::vector<float> p, n;
+      std::vector<std::uint32_t> id;
+      for (const dist::Particle& q : all) {
+        x.push_back(q.x);
+        u.push_back(q.u);
+        p.push_back(q.pressure);
+        n.push_back(q.number_density);
+        id.push_back(q.id);
+      }
+      writer->write_frame(run.steps_taken(), run.time(), {x.data(), x.size()}, {u.data(), u.size()}, {p.data(), p.size()},
+                          {n.data(), n.size()}, {id.data(), id.size()});
+    });
+  };
+  if (!o.quiet && comm.rank() == 0)
+    std::fprintf(stderr, "fgn simulate: %s (%s) on %d MPI ranks (CPU), %lld steps of %g s, writing %s\n",
+                 scene.name.c_str(), o.scene.c_str(), comm.size(), static_cast<long long>(scene.run.steps),
+                 scene.physics.dt, out.c_str());
+  frame();
+  interrupted = 0;
+  auto previous = std::signal(SIGINT, on_interrupt);
+  Progress progress("step", scene.run.steps, o.quiet || comm.rank() != 0, 0);
+  int rc = 0;
+  try {
+    while (run.steps_taken() < scene.run.steps) {
+      run.step();
+      const std::int64_t step = run.steps_taken();
+      const DistributedMpsStats& st = run.last_stats();
+      if (comm.rank() == 0)
+        std::fprintf(log.get(), "%lld,%.6f,%d,%d,%.6e,%g,%llu,%llu\n", static_cast<long long>(step), run.time(),
+                     st.cg_iterations, st.cg_converged ? 1 : 0, st.cg_relative_residual, st.max_speed,
+                     static_cast<unsigned long long>(st.fluid), static_cast<unsigned long long>(st.removed));
+      // Every rank stops at the same step when any was interrupted.
+      const bool stop = comm.max(interrupted ? 1.0 : 0.0) > 0;
+      if (step % scene.output.every == 0 || step == scene.run.steps || stop) frame();
+      progress.update(step, detail::concat("t=", run.time(), " s, max|u| ", st.max_speed, " m/s, fluid ", st.fluid));
+      if (stop) {
+        progress.finish();
+        if (comm.rank() == 0) std::fprintf(stderr, "fgn simulate: interrupted at step %lld\n", static_cast<long long>(step));
+        rc = 130;
+        break;
+      }
+    }
+  } catch (const SimulationError& e) {
+    progress.finish();
+    if (run.steps_taken() % scene.output.every != 0) frame();
+    if (comm.rank() == 0) std::fprintf(stderr, "fgn simulate: %s\n  the last good state is the trajectory's last frame\n", e.what());
+    rc = 4;
+  }
+  std::signal(SIGINT, previous);
+  progress.finish();
+  if (!o.quiet && comm.rank() == 0 && rc == 0)
+    std::fprintf(stderr, "done: %lld steps in %.2f s on %d ranks, %zu frames in %s\n",
+                 static_cast<long long>(run.steps_taken()), progress.elapsed_s(), comm.size(), writer->frames_written(),
+                 out.c_str());
+  return rc;
+}
+
 int run_simulation(const SimulateOptions& o) {
   Scene scene = load_scene(o.scene);
   if (o.steps >= 0) scene.run.steps = o.steps;
@@ -245,6 +359,8 @@ int run_simulation(const SimulateOptions& o) {
   const std::string solver =
       !o.solver.empty() ? o.solver : (scene.solver.type == SolverSettings::Type::fgn ? "fgn" : "mps");
   const Backend backend = resolve_backend(o.backend);
+  const dist::Communicator comm = dist::Communicator::world();
+  if (comm.size() > 1) return run_distributed(o, scene, solver, backend, comm);
   const bool resuming = !o.resume.empty();
   FGN_EXPECTS(!resuming || o.out.empty() || o.out == o.resume, "--resume ", o.resume, " and -o ", o.out,
               " name different trajectories (a resumed run continues the one --resume names)");

@@ -6,9 +6,28 @@
 
 #include "cli/commands.hpp"
 #include "fgn/config.hpp"
+#include "fgn/distributed.hpp"
 #include "fgn/error.hpp"
 
+namespace {
+
+// Started by mpirun with several ranks, an error may stop some ranks only: the others would wait in
+// a collective for ever, so every rank ends the whole run.
+int fail(const fgn::dist::Communicator& comm, const char* what, const char* message, int code) {
+  if (comm.size() == 1) {
+    std::cerr << "fgn: " << what << ": " << message << "\n";
+    return code;
+  }
+  std::cerr << "fgn: " << what << " (rank " << comm.rank() << " of " << comm.size() << "): " << message << "\n";
+  std::cerr.flush();
+  comm.abort(code);
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  fgn::dist::Environment mpi(argc, argv);
+  const fgn::dist::Communicator comm = fgn::dist::Communicator::world();
   CLI::App app{"fgn — Fluid Graph Networks: learned (FGN) and classical (MPS) particle fluid simulation"};
   app.set_version_flag("--version", fgn::version_string);
   app.require_subcommand(1);
@@ -29,14 +48,11 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   } catch (const fgn::Error& e) {
-    std::cerr << "fgn: error: " << e.what() << "\n";
-    return 2;
+    return fail(comm, "error", e.what(), 2);
   } catch (const fgn::DeviceError& e) {
-    std::cerr << "fgn: device error: " << e.what() << "\n";
-    return 3;
+    return fail(comm, "device error", e.what(), 3);
   } catch (const std::exception& e) {
-    std::cerr << "fgn: error: " << e.what() << "\n";
-    return 1;
+    return fail(comm, "error", e.what(), 1);
   }
   return 0;
 }

@@ -33,13 +33,18 @@ class Communicator {
   // Personalised all-to-all: send[r] goes to rank r; returns what each rank sent here, by rank.
   std::vector<std::vector<std::uint8_t>> exchange(const std::vector<std::vector<std::uint8_t>>& send) const;
   void barrier() const;
+  // Ends every process of the run with `code` (MPI_Abort): the way out of an error on some ranks
+  // only, which would otherwise leave the others waiting in a collective.
+  [[noreturn]] void abort(int code) const;
 
  private:
   Communicator(int rank, int size) : rank_(rank), size_(size) {}
   int rank_ = 0, size_ = 1;
 };
 
-// MPI initialisation for the life of a process (MPI_Init_thread, MPI_Finalize); nothing without MPI.
+// MPI initialisation for the life of a process (MPI_Init_thread, MPI_Finalize) when it was started by
+// an MPI launcher (mpirun sets OMPI_COMM_WORLD_SIZE, PMI_SIZE or PMIX_RANK); nothing otherwise or
+// without MPI, so a plain run never starts MPI.
 class Environment {
  public:
   Environment(int& argc, char**& argv);

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# fgn simulate under mpirun, as a user runs it: 2 ranks give the trajectory of one rank (same frames,
+# the same particles, positions within 10⁻⁵ m); bad input stops every rank with exit status 2 and
+# the message, without hanging.
+#   tests/cli/mpi_simulate.sh FGN_BINARY COMPARE_TOOL MPIEXEC WORK_DIR
+set -euo pipefail
+fgn=$1
+compare=$2
+mpiexec=$3
+work=$4
+rm -rf "$work" && mkdir -p "$work"
+cd "$work"
+cat > dam.json <<'JSON'
+{"name": "mpi_dam", "physics": {"l0": 0.05, "dt": 0.002},
+ "container": {"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.625]},
+ "fluid": [{"min": [0.025, 0.025, 0.025], "max": [0.825, 0.225, 0.425]}], "run": {"steps": 60}, "output": {"every": 20}}
+JSON
+fail() { echo "mpi_simulate: $*" >&2; exit 1; }
+mpirun_n() { local n=$1; shift; timeout 300 "$mpiexec" -n "$n" --oversubscribe "$@"; }
+
+"$fgn" simulate dam.json --backend cpu -o one.h5 --quiet
+mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o two.h5 --quiet
+[ -s two_steps.csv ] && [ "$(wc -l < two_steps.csv)" -eq 61 ] || fail "the 2-rank run wrote no step log of 60 steps"
+"$compare" --by-id 1e-5 two.h5 one.h5 || fail "the 2-rank trajectory differs from the 1-rank one"
+
+expect_error() {  # expect_error PATTERN COMMAND...
+  local pattern=$1
+  shift
+  set +e
+  "$@" > out.txt 2> err.txt
+  local rc=$?
+  set -e
+  [ $rc -ne 0 ] && [ $rc -ne 124 ] || fail "'$*' exited with $rc (124: it hung)"
+  grep -q -- "$pattern" err.txt || fail "'$*': the message does not name '$pattern': $(cat err.txt)"
+}
+# An existing output file: only rank 0 sees it; every rank stops.
+expect_error "two.h5" mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o two.h5 --quiet
+expect_error "only the MPS solver" mpirun_n 2 "$fgn" simulate dam.json --solver fgn --backend cpu -o f.h5 --quiet
+sed 's/"l0": 0.05/"l0": -1/' dam.json > bad.json
+expect_error "physics.l0" mpirun_n 2 "$fgn" simulate bad.json --backend cpu -o b.h5 --quiet
+echo "mpi_simulate: ok"
