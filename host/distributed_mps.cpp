@@ -15,11 +15,10 @@
 #include "fgn/detail/particle_ops.hpp"
 #include "fgn/error.hpp"
 #include "fgn/neighbor_search.hpp"
+#include "distributed_share.hpp"
 
 namespace fgn {
 namespace {
-
-float along(Vec3 x, int axis) { return axis == 0 ? x.x : axis == 1 ? x.y : x.z; }
 
 // Values of the rows this rank holds but does not own, from the ranks that own them.
 struct Halo {
@@ -57,14 +56,8 @@ struct DistributedMpsSolver::Impl {
   LatticeConstants lattice;
   detail::mps::Coefficients c;
   Aabb domain;
-  int axis, rebalance_every;
-  float ghost_width;
-  dist::SlabDecomposition slabs;
-  std::vector<dist::Particle> owned;
-  HostParticles boundary_all;                  // the scene's wall and dummy particles; id = index
-  std::vector<std::uint32_t> boundary_local;   // this rank's: indices into boundary_all, dummy first
-  std::vector<float> boundary_pressure;        // per local boundary particle (CG warm start)
-  std::uint32_t nd_local = 0;
+  int rebalance_every;
+  std::unique_ptr<RankShare> share;
   Context ctx{Backend::cpu};
   CellGrid boundary_grid{MemorySpace::host}, fluid_grid{MemorySpace::host};
   NeighborList list_n{MemorySpace::host}, list_star{MemorySpace::host};
@@ -78,69 +71,34 @@ struct DistributedMpsSolver::Impl {
   std::uint64_t removed = 0;
   DistributedMpsStats stats;
 
-  Impl(const dist::Communicator& cm, const Scene& s, int ax, int every)
-      : comm(cm), scene(s), settings(s.solver.mps), axis(ax), rebalance_every(every) {
+  Impl(const dist::Communicator& cm, const Scene& s, int axis, int every)
+      : comm(cm), scene(s), settings(s.solver.mps), rebalance_every(every) {
     FGN_EXPECTS(s.emitters.empty() && s.sinks.empty(), s.name, ": the distributed MPS solver has no emitters or sinks yet");
     FGN_EXPECTS(!has_moving_boundaries(s), s.name, ": the distributed MPS solver has no moving boundaries yet");
     const HostParticles initial = build_particles(s);
     lattice = initial_lattice_constants(initial, s.physics.l0, settings.re_number_density, settings.re_laplacian);
     c = detail::mps::make_coefficients(s, lattice);
     domain = scene_domain(s, initial);
-    ghost_width = distributed_ghost_width_l0 * s.physics.l0;
-    const std::size_t nb = initial.counts().boundary();
-    for (std::size_t i = 0; i < nb; ++i) boundary_all.push_back(initial.position[i], Vec3{}, initial.kind[i]);
-    // An interleaved first share, then the balanced slabs.
-    for (std::size_t i = nb; i < initial.size(); ++i)
-      if (static_cast<int>((i - nb) % static_cast<std::size_t>(comm.size())) == comm.rank())
-        owned.push_back({initial.position[i], initial.velocity[i], 0.f, 0.f, static_cast<std::uint32_t>(i)});
     const GridSpec spec = make_grid(domain.min, domain.max, c.re_lap);
     boundary_grid.set_spec(spec);
     fluid_grid.set_spec(spec);
-    rebalance();
-    stats.fluid = comm.sum(static_cast<std::uint64_t>(owned.size()));
+    share = std::make_unique<RankShare>(comm, initial, axis, distributed_ghost_width_l0 * s.physics.l0);
+    bin_boundary();
+    stats.fluid = comm.sum(static_cast<std::uint64_t>(share->owned.size()));
   }
 
-  // Slabs on the present distribution, the particles to their owners, this rank's boundary.
-  void rebalance() {
-    std::vector<Vec3> xs;
-    xs.reserve(owned.size());
-    for (const dist::Particle& q : owned) xs.push_back(q.x);
-    slabs = dist::SlabDecomposition::balanced(comm, {xs.data(), xs.size()}, axis);
-    dist::migrate(comm, slabs, owned);
-    const float lo = slabs.lo(comm.rank()) - ghost_width, hi = slabs.hi(comm.rank()) + ghost_width;
-    std::vector<float> old_pressure(boundary_all.size(), 0.f);
-    for (std::size_t k = 0; k < boundary_local.size(); ++k) old_pressure[boundary_local[k]] = boundary_pressure[k];
-    boundary_local.clear();
-    nd_local = 0;
-    for (std::size_t i = 0; i < boundary_all.size(); ++i) {  // dummy then wall, as boundary_all
-      const float a = along(boundary_all.position[i], axis);
-      if (a < lo || a >= hi) continue;
-      boundary_local.push_back(static_cast<std::uint32_t>(i));
-      if (boundary_all.kind[i] == ParticleKind::dummy) ++nd_local;
-    }
-    boundary_pressure.assign(boundary_local.size(), 0.f);
-    for (std::size_t k = 0; k < boundary_local.size(); ++k) boundary_pressure[k] = old_pressure[boundary_local[k]];
+  void bin_boundary() {
     std::vector<Vec3> bx;
-    bx.reserve(boundary_local.size());
-    for (std::uint32_t i : boundary_local) bx.push_back(boundary_all.position[i]);
+    bx.reserve(share->boundary_local.size());
+    for (std::uint32_t i : share->boundary_local) bx.push_back(share->boundary_all.position[i]);
     boundary_grid.bin_async(ctx, {bx.data(), bx.size()}, 0);
-  }
-
-  void remove_outside() {
-    const Vec3 lo = domain.min, hi = domain.max;
-    const std::size_t before = owned.size();
-    owned.erase(std::remove_if(owned.begin(), owned.end(),
-                               [&](const dist::Particle& q) {
-                                 const Vec3 v = q.x;
-                                 return !(v.x >= lo.x && v.x <= hi.x && v.y >= lo.y && v.y <= hi.y && v.z >= lo.z && v.z <= hi.z);
-                               }),
-                owned.end());
-    removed += comm.sum(static_cast<std::uint64_t>(before - owned.size()));
   }
 
   // The halo of the solver rows [0, ns) whose particles this rank holds but does not own.
   Halo build_halo(std::uint32_t nb, std::uint32_t nf_own, const std::vector<int>& source,
                   std::vector<std::uint32_t>& owned_rows) const {
+    const std::uint32_t nd_local = share->nd_local;
+    const dist::SlabDecomposition& slabs = share->slabs;
     const auto ranks = static_cast<std::size_t>(comm.size());
     Halo h;
     h.send_rows.resize(ranks);
@@ -249,17 +207,25 @@ struct DistributedMpsSolver::Impl {
   }
 
   void step() {
-    if (steps > 0 && steps % 10 == 0) remove_outside();  // FluidBookkeeping's schedule
-    if (rebalance_every > 0 && steps > 0 && steps % rebalance_every == 0) rebalance();
+    if (steps > 0 && steps % 10 == 0) removed += share->remove_outside(domain);  // FluidBookkeeping's schedule
+    if (rebalance_every > 0 && steps > 0 && steps % rebalance_every == 0) {
+      share->rebalance();
+      bin_boundary();
+    }
+    std::vector<dist::Particle>& owned = share->owned;
+    const std::vector<std::uint32_t>& boundary_local = share->boundary_local;
+    const HostParticles& boundary_all = share->boundary_all;
+    std::vector<float>& boundary_pressure = share->boundary_pressure;
     const std::vector<dist::Particle> before = owned;
     std::vector<int> source;
-    const std::vector<dist::Particle> ghosts = dist::gather_ghosts(comm, slabs, owned, ghost_width, &source);
+    const std::vector<dist::Particle> ghosts =
+        dist::gather_ghosts(comm, share->slabs, owned, share->ghost_width, &source);
 
     // Local particles: this rank's boundary (dummy, wall), its fluid, the ghosts.
     const auto nb = static_cast<std::uint32_t>(boundary_local.size());
     const auto nf_own = static_cast<std::uint32_t>(owned.size());
     const auto nf = static_cast<std::uint32_t>(owned.size() + ghosts.size());
-    const std::uint32_t n = nb + nf, nd = nd_local, n_solve = n - nd;
+    const std::uint32_t n = nb + nf, nd = share->nd_local, n_solve = n - nd;
     x.resize(n);
     u.resize(n);
     kind.resize(n);
@@ -362,7 +328,7 @@ struct DistributedMpsSolver::Impl {
       owned[k].number_density = nden[nb + k];
     }
     for (std::uint32_t k = 0; k < nb; ++k) boundary_pressure[k] = p[k];
-    dist::migrate(comm, slabs, owned);
+    dist::migrate(comm, share->slabs, owned);
     steps += 1;
     stats.step = steps;
     stats.cg_iterations = cg.iterations;
@@ -383,23 +349,8 @@ std::int64_t DistributedMpsSolver::steps_taken() const { return impl_->steps; }
 double DistributedMpsSolver::time() const { return static_cast<double>(impl_->steps) * impl_->scene.physics.dt; }
 const DistributedMpsStats& DistributedMpsSolver::last_stats() const { return impl_->stats; }
 const LatticeConstants& DistributedMpsSolver::lattice() const { return impl_->lattice; }
-const dist::SlabDecomposition& DistributedMpsSolver::slabs() const { return impl_->slabs; }
-const std::vector<dist::Particle>& DistributedMpsSolver::owned() const { return impl_->owned; }
-
-std::vector<dist::Particle> DistributedMpsSolver::gather_fluid() const {
-  const dist::Communicator& comm = impl_->comm;
-  const auto& mine = impl_->owned;
-  std::vector<std::uint8_t> bytes(mine.size() * sizeof(dist::Particle));
-  if (!mine.empty()) std::memcpy(bytes.data(), mine.data(), bytes.size());
-  const std::vector<std::vector<std::uint8_t>> send(static_cast<std::size_t>(comm.size()), bytes);
-  std::vector<dist::Particle> all;
-  for (const auto& b : comm.exchange(send)) {
-    const std::size_t k = b.size() / sizeof(dist::Particle), at = all.size();
-    all.resize(at + k);
-    if (k > 0) std::memcpy(all.data() + at, b.data(), b.size());
-  }
-  std::sort(all.begin(), all.end(), [](const dist::Particle& a, const dist::Particle& b) { return a.id < b.id; });
-  return all;
-}
+const dist::SlabDecomposition& DistributedMpsSolver::slabs() const { return impl_->share->slabs; }
+const std::vector<dist::Particle>& DistributedMpsSolver::owned() const { return impl_->share->owned; }
+std::vector<dist::Particle> DistributedMpsSolver::gather_fluid() const { return impl_->share->gather_all(); }
 
 }  // namespace fgn

@@ -59,6 +59,7 @@ endif()
 if(FGN_HAVE_MPI)
   add_executable(fgn_mpi_tests ${CMAKE_CURRENT_SOURCE_DIR}/mpi/test_distributed.cpp)
   target_link_libraries(fgn_mpi_tests PRIVATE fgn_core GTest::gtest)
+  target_compile_definitions(fgn_mpi_tests PRIVATE FGN_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
   foreach(ranks 1 2 4)
     add_test(NAME Mpi.On${ranks}Ranks
              COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} --oversubscribe ${MPIEXEC_PREFLAGS}

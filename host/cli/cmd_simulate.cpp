@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <memory>
 #include <sstream>
@@ -20,6 +21,7 @@
 #include "fgn/checkpoint.hpp"
 #include "fgn/context.hpp"
 #include "fgn/distributed.hpp"
+#include "fgn/distributed_fgn.hpp"
 #include "fgn/distributed_mps.hpp"
 #include "fgn/error.hpp"
 #include "fgn/fgn_solver.hpp"
@@ -255,10 +257,19 @@ void on_root(const dist::Communicator& comm, F&& f) {
 
 // The same run over the ranks of mpirun (docs/distributed.md): the distributed MPS solver, rank 0
 // writing the trajectory (every rank's fluid, by id) and the step log.
-int run_distributed(const SimulateOptions& o, const Scene& scene, const std::string& solver, Backend backend,
-                    const dist::Communicator& comm) {
-  FGN_EXPECTS(solver == "mps", "fgn simulate under mpirun (", comm.size(),
-              " ranks): only the MPS solver runs over several ranks so far (--solver mps)");
+// What the loop needs of a distributed solver.
+struct DistributedRun {
+  std::function<void()> step;
+  std::function<std::int64_t()> steps_taken;
+  std::function<double()> time;
+  std::function<std::vector<dist::Particle>()> gather;
+  // The step log's row after a step (no newline) and the progress line's detail.
+  std::function<std::string()> log_row, detail;
+  std::string log_header;
+};
+
+int run_distributed(const SimulateOptions& o, const Scene& scene, const std::string& solver,
+                    const std::string& model_path, Backend backend, const dist::Communicator& comm) {
   FGN_EXPECTS(backend == Backend::cpu, "fgn simulate under mpirun (", comm.size(),
               " ranks): the distributed solver runs on the CPU backend so far (--backend cpu)");
   FGN_EXPECTS(o.resume.empty() && o.checkpoint_every <= 0, "fgn simulate under mpirun (", comm.size(),
@@ -266,14 +277,43 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
   FGN_EXPECTS(!o.guard, "fgn simulate under mpirun: --guard is not available over several ranks yet");
   const std::string out = o.out.empty() ? default_output(scene) : o.out;
   const std::string log_path = o.log.empty() ? default_log(out) : o.log;
-  DistributedMpsSolver run(comm, scene);
+  std::unique_ptr<DistributedMpsSolver> mps;
+  std::unique_ptr<DistributedFgnSolver> fgn;
+  DistributedRun run;
+  if (solver == "fgn") {
+    fgn = std::make_unique<DistributedFgnSolver>(comm, scene, nn::load_model(model_path), model_path);
+    DistributedFgnSolver* f = fgn.get();
+    run = {[f] { f->step(); }, [f] { return f->steps_taken(); }, [f] { return f->time(); },
+           [f] { return f->gather_fluid(); },
+           [f] {
+             const DistributedFgnStats& st = f->last_stats();
+             return detail::concat(st.step, ",", f->time(), ",", st.max_speed, ",", st.fluid, ",", st.removed);
+           },
+           [f] { return detail::concat("max|u| ", f->last_stats().max_speed, " m/s, fluid ", f->last_stats().fluid); },
+           "step,time_s,max_speed,fluid,removed"};
+  } else {
+    mps = std::make_unique<DistributedMpsSolver>(comm, scene);
+    DistributedMpsSolver* m = mps.get();
+    run = {[m] { m->step(); }, [m] { return m->steps_taken(); }, [m] { return m->time(); },
+           [m] { return m->gather_fluid(); },
+           [m] {
+             const DistributedMpsStats& st = m->last_stats();
+             return detail::concat(st.step, ",", m->time(), ",", st.cg_iterations, ",", st.cg_converged ? 1 : 0, ",",
+                                   st.cg_relative_residual, ",", st.max_speed, ",", st.fluid, ",", st.removed);
+           },
+           [m] {
+             return detail::concat("CG ", m->last_stats().cg_iterations, " it, max|u| ", m->last_stats().max_speed,
+                                   " m/s, fluid ", m->last_stats().fluid);
+           },
+           "step,time_s,cg_iterations,cg_converged,cg_relative_residual,max_speed,fluid,removed"};
+  }
   const HostParticles initial = build_particles(scene);  // the boundary the file stores
   std::unique_ptr<TrajectoryWriter> writer;
   OutputFile log;
   on_root(comm, [&] {
     TrajectoryMetadata meta;
     meta.scene = scene.name;
-    meta.solver = "mps";
+    meta.solver = solver;
     meta.backend = detail::concat("cpu, ", comm.size(), " MPI ranks");
     meta.git_commit = git_commit();
     meta.l0 = scene.physics.l0;
@@ -286,10 +326,10 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     wopt.compress = o.compress;
     writer = std::make_unique<TrajectoryWriter>(out, meta, initial, wopt);
     log = open_output(log_path, "the step log");
-    std::fprintf(log.get(), "step,time_s,cg_iterations,cg_converged,cg_relative_residual,max_speed,fluid,removed\n");
+    std::fprintf(log.get(), "%s\n", run.log_header.c_str());
   });
   const auto frame = [&] {
-    const std::vector<dist::Particle> all = run.gather_fluid();
+    const std::vector<dist::Particle> all = run.gather();
     on_root(comm, [&] {
       std::vector<Vec3> x, u;
       std::vector<float> p, n;
@@ -306,9 +346,9 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     });
   };
   if (!o.quiet && comm.rank() == 0)
-    std::fprintf(stderr, "fgn simulate: %s (%s) on %d MPI ranks (CPU), %lld steps of %g s, writing %s\n",
-                 scene.name.c_str(), o.scene.c_str(), comm.size(), static_cast<long long>(scene.run.steps),
-                 scene.physics.dt, out.c_str());
+    std::fprintf(stderr, "fgn simulate: %s (%s) on %d MPI ranks (CPU), %s, %lld steps of %g s, writing %s\n",
+                 scene.name.c_str(), o.scene.c_str(), comm.size(), solver.c_str(),
+                 static_cast<long long>(scene.run.steps), scene.physics.dt, out.c_str());
   frame();
   interrupted = 0;
   auto previous = std::signal(SIGINT, on_interrupt);
@@ -318,15 +358,11 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     while (run.steps_taken() < scene.run.steps) {
       run.step();
       const std::int64_t step = run.steps_taken();
-      const DistributedMpsStats& st = run.last_stats();
-      if (comm.rank() == 0)
-        std::fprintf(log.get(), "%lld,%.6f,%d,%d,%.6e,%g,%llu,%llu\n", static_cast<long long>(step), run.time(),
-                     st.cg_iterations, st.cg_converged ? 1 : 0, st.cg_relative_residual, st.max_speed,
-                     static_cast<unsigned long long>(st.fluid), static_cast<unsigned long long>(st.removed));
+      if (comm.rank() == 0) std::fprintf(log.get(), "%s\n", run.log_row().c_str());
       // Every rank stops at the same step when any was interrupted.
       const bool stop = comm.max(interrupted ? 1.0 : 0.0) > 0;
       if (step % scene.output.every == 0 || step == scene.run.steps || stop) frame();
-      progress.update(step, detail::concat("t=", run.time(), " s, max|u| ", st.max_speed, " m/s, fluid ", st.fluid));
+      progress.update(step, detail::concat("t=", run.time(), " s, ", run.detail()));
       if (stop) {
         progress.finish();
         if (comm.rank() == 0) std::fprintf(stderr, "fgn simulate: interrupted at step %lld\n", static_cast<long long>(step));
@@ -360,7 +396,6 @@ int run_simulation(const SimulateOptions& o) {
       !o.solver.empty() ? o.solver : (scene.solver.type == SolverSettings::Type::fgn ? "fgn" : "mps");
   const Backend backend = resolve_backend(o.backend);
   const dist::Communicator comm = dist::Communicator::world();
-  if (comm.size() > 1) return run_distributed(o, scene, solver, backend, comm);
   const bool resuming = !o.resume.empty();
   FGN_EXPECTS(!resuming || o.out.empty() || o.out == o.resume, "--resume ", o.resume, " and -o ", o.out,
               " name different trajectories (a resumed run continues the one --resume names)");
@@ -374,6 +409,7 @@ int run_simulation(const SimulateOptions& o) {
     FGN_EXPECTS(std::ifstream(model_path).good(), "model file ", model_path,
                 " not found (train one with fgn train, or pass --model)");
   }
+  if (comm.size() > 1) return run_distributed(o, scene, solver, model_path, backend, comm);
 
   // What a run continued from a checkpoint must match.
   CheckpointRun identity;

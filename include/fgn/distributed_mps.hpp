@@ -49,7 +49,7 @@ class DistributedMpsSolver {
   const dist::SlabDecomposition& slabs() const;
   // This rank's fluid particles.
   const std::vector<dist::Particle>& owned() const;
-  // Every rank's fluid particles sorted by id, on every rank (collective).
+  // Every rank's fluid particles sorted by id, on rank 0 (empty on the others; collective).
   std::vector<dist::Particle> gather_fluid() const;
 
  private:

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# fgn simulate under mpirun, as a user runs it: 2 ranks give the trajectory of one rank (same frames,
-# the same particles, positions within 10⁻⁵ m); bad input stops every rank with exit status 2 and
+# fgn simulate under mpirun, as a user runs it: 2 ranks give the trajectory of one rank with MPS and
+# with FGN (same frames, the same particles, positions within 10⁻⁵ m); bad input stops every rank with exit status 2 and
 # the message, without hanging.
 #   tests/cli/mpi_simulate.sh FGN_BINARY COMPARE_TOOL MPIEXEC WORK_DIR
 set -euo pipefail
@@ -22,6 +22,10 @@ mpirun_n() { local n=$1; shift; timeout 300 "$mpiexec" -n "$n" --oversubscribe "
 mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o two.h5 --quiet
 [ -s two_steps.csv ] && [ "$(wc -l < two_steps.csv)" -eq 61 ] || fail "the 2-rank run wrote no step log of 60 steps"
 "$compare" --by-id 1e-5 two.h5 one.h5 || fail "the 2-rank trajectory differs from the 1-rank one"
+# FGN with the shipped model likewise.
+"$fgn" simulate dam.json --solver fgn --backend cpu -o one_fgn.h5 --quiet
+mpirun_n 2 "$fgn" simulate dam.json --solver fgn --backend cpu -o two_fgn.h5 --quiet
+"$compare" --by-id 1e-5 two_fgn.h5 one_fgn.h5 || fail "the 2-rank FGN trajectory differs from the 1-rank one"
 
 expect_error() {  # expect_error PATTERN COMMAND...
   local pattern=$1
@@ -35,7 +39,7 @@ expect_error() {  # expect_error PATTERN COMMAND...
 }
 # An existing output file: only rank 0 sees it; every rank stops.
 expect_error "two.h5" mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o two.h5 --quiet
-expect_error "only the MPS solver" mpirun_n 2 "$fgn" simulate dam.json --solver fgn --backend cpu -o f.h5 --quiet
+expect_error "checkpoints" mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o c.h5 --checkpoint-every 5 --quiet
 sed 's/"l0": 0.05/"l0": -1/' dam.json > bad.json
 expect_error "physics.l0" mpirun_n 2 "$fgn" simulate bad.json --backend cpu -o b.h5 --quiet
 echo "mpi_simulate: ok"

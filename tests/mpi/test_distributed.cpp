@@ -14,7 +14,10 @@
 
 #include "fgn/context.hpp"
 #include "fgn/distributed.hpp"
+#include "fgn/distributed_fgn.hpp"
 #include "fgn/distributed_mps.hpp"
+#include "fgn/fgn_solver.hpp"
+#include "fgn/nn/model.hpp"
 #include "fgn/mps.hpp"
 #include "fgn/scene.hpp"
 
@@ -186,12 +189,16 @@ TEST(DistributedMps, EqualsTheSingleRankSolver) {
     single.step();
     multi.step();
   }
-  const std::vector<Particle> all = multi.gather_fluid();
+  const std::vector<Particle> all = multi.gather_fluid();  // on rank 0
+  EXPECT_EQ(multi.last_stats().fluid, initial.counts().fluid);
+  if (comm.rank() != 0) {
+    EXPECT_TRUE(all.empty());
+    return;
+  }
   const HostParticles h = single.particles().to_host();
   std::vector<std::uint32_t> ids(h.size());
   single.particles().id.copy_to_host(ids.data());
   ASSERT_EQ(all.size(), h.counts().fluid);
-  EXPECT_EQ(multi.last_stats().fluid, h.counts().fluid);
   std::vector<std::size_t> row(initial.size(), 0);
   for (std::size_t i = h.counts().boundary(); i < h.size(); ++i) row[ids[i]] = i;
   double worst_x = 0, worst_u = 0, moved = 0;
@@ -207,9 +214,47 @@ TEST(DistributedMps, EqualsTheSingleRankSolver) {
   EXPECT_GT(moved, 0.05);  // the column did collapse
   EXPECT_GT(multi.last_stats().cg_iterations, 0);
   EXPECT_TRUE(multi.last_stats().cg_converged);
-  if (comm.rank() == 0)
-    std::printf("distributed MPS on %d ranks after %d steps: max |dx| %.3g m, max |du| %.3g m/s\n", comm.size(), steps,
+  std::printf("distributed MPS on %d ranks after %d steps: max |dx| %.3g m, max |du| %.3g m/s\n", comm.size(), steps,
                 worst_x, worst_u);
+}
+
+// The distributed FGN run equals FgnSolver's with the shipped model, particle by particle.
+TEST(DistributedFgn, EqualsTheSingleRankSolver) {
+  const Communicator comm = Communicator::world();
+  const Scene scene = parse_scene(dam_json, "dam.json");
+  const HostParticles initial = build_particles(scene);
+  const std::string path = std::string(FGN_SOURCE_DIR) + "/models/fgn_default.h5";
+  const nn::FgnModel model = nn::load_model(path);
+  EXPECT_NEAR(distributed_fgn_ghost_width_l0(model, 2.1f), 12.25f + 1.75f, 1e-4f);
+  Context ctx(Backend::cpu);
+  FgnSolver single(ctx, scene, initial, model, path);
+  DistributedFgnSolver multi(comm, scene, model, path, 0, 25);
+  const int steps = 40;
+  for (int k = 0; k < steps; ++k) {
+    single.step();
+    multi.step();
+  }
+  const std::vector<Particle> all = multi.gather_fluid();
+  EXPECT_EQ(multi.last_stats().fluid, initial.counts().fluid);
+  if (comm.rank() != 0) {
+    EXPECT_TRUE(all.empty());
+    return;
+  }
+  const HostParticles h = single.particles().to_host();
+  std::vector<std::uint32_t> ids(h.size());
+  single.particles().id.copy_to_host(ids.data());
+  ASSERT_EQ(all.size(), h.counts().fluid);
+  std::vector<std::size_t> row(initial.size(), 0);
+  for (std::size_t i = h.counts().boundary(); i < h.size(); ++i) row[ids[i]] = i;
+  double worst_x = 0, moved = 0;
+  for (std::size_t k = 0; k < all.size(); ++k) {
+    ASSERT_EQ(all[k].id, initial.counts().boundary() + k);
+    worst_x = std::max(worst_x, static_cast<double>(norm(all[k].x - h.position[row[all[k].id]])));
+    moved = std::max(moved, static_cast<double>(norm(all[k].x - initial.position[all[k].id])));
+  }
+  EXPECT_LT(worst_x, 1e-5) << comm.size() << " ranks";
+  EXPECT_GT(moved, 0.02);
+  std::printf("distributed FGN on %d ranks after %d steps: max |dx| %.3g m\n", comm.size(), steps, worst_x);
 }
 
 }  // namespace

@@ -1,0 +1,121 @@
+// The FGN step over MPI ranks (include/fgn/distributed_fgn.hpp): FgnSolver's step on each rank's
+// share with a deep ghost layer.
+#include "fgn/distributed_fgn.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "fgn/context.hpp"
+#include "fgn/error.hpp"
+#include "fgn/fgn_solver.hpp"
+#include "distributed_share.hpp"
+
+namespace fgn {
+
+float distributed_fgn_ghost_width_l0(const nn::FgnModel& model, float re_n_l0) {
+  float depth = 2.f * re_n_l0;  // the number density and the pressure gradient
+  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::collision, nn::NetRole::pressure}) {
+    const nn::NetModel& m = model.net(r);
+    depth += static_cast<float>(std::max(1, m.config.layers)) * m.cutoff_l0;
+  }
+  return depth + 1.75f;  // a step's travel
+}
+
+struct DistributedFgnSolver::Impl {
+  dist::Communicator comm;
+  Scene scene;
+  nn::FgnModel model;
+  std::string model_path;
+  LatticeConstants lattice;
+  int rebalance_every;
+  std::unique_ptr<RankShare> share;
+  Context ctx{Backend::cpu};
+  std::int64_t steps = 0;
+  std::uint64_t removed = 0;
+  DistributedFgnStats stats;
+
+  Impl(const dist::Communicator& cm, const Scene& s, const nn::FgnModel& m, const std::string& path, int axis, int every)
+      : comm(cm), scene(s), model(m), model_path(path), rebalance_every(every) {
+    FGN_EXPECTS(s.emitters.empty() && s.sinks.empty(), s.name, ": the distributed FGN solver has no emitters or sinks yet");
+    FGN_EXPECTS(!has_moving_boundaries(s), s.name, ": the distributed FGN solver has no moving boundaries yet");
+    nn::check_model_for_scene(model, model_path, scene);
+    const HostParticles initial = build_particles(s);
+    lattice = initial_lattice_constants(initial, s.physics.l0, s.solver.mps.re_number_density, s.solver.mps.re_laplacian);
+    // Every rank's local run works on the whole scene's domain.
+    if (!scene.domain) scene.domain = scene_domain(s, initial);
+    const float width = distributed_fgn_ghost_width_l0(model, s.solver.mps.re_number_density) * s.physics.l0;
+    share = std::make_unique<RankShare>(comm, initial, axis, width);
+    stats.fluid = comm.sum(static_cast<std::uint64_t>(share->owned.size()));
+  }
+
+  void step() {
+    if (steps > 0 && steps % 10 == 0) removed += share->remove_outside(*scene.domain);
+    if (rebalance_every > 0 && steps > 0 && steps % rebalance_every == 0) share->rebalance();
+    std::vector<dist::Particle>& owned = share->owned;
+    const std::vector<dist::Particle> ghosts = dist::gather_ghosts(comm, share->slabs, owned, share->ghost_width);
+    HostParticles local;
+    for (std::uint32_t i : share->boundary_local)
+      local.push_back(share->boundary_all.position[i], Vec3{}, share->boundary_all.kind[i]);
+    const std::size_t nb = local.size(), nf_own = owned.size();
+    for (const dist::Particle& q : owned) local.push_back(q.x, q.u, ParticleKind::fluid);
+    for (const dist::Particle& q : ghosts) local.push_back(q.x, q.u, ParticleKind::fluid);
+
+    // The single-rank step on the share; its failure on any rank fails the step on all of them.
+    std::vector<dist::Particle> next = owned;
+    std::string failure;
+    try {
+      FgnSolver f(ctx, scene, local, model, model_path, &lattice);
+      f.step();
+      const ParticleSet& ps = f.particles();
+      const HostParticles h = ps.to_host();
+      std::vector<std::uint32_t> id(h.size());
+      std::vector<float> p(h.size()), n(h.size());
+      ps.id.copy_to_host(id.data());
+      ps.pressure.copy_to_host(p.data());
+      ps.number_density.copy_to_host(n.data());
+      for (std::size_t i = ps.fluid_begin(); i < h.size(); ++i) {
+        if (id[i] < nb || id[i] >= nb + nf_own) continue;  // a ghost's result
+        dist::Particle& q = next[id[i] - nb];
+        q.x = h.position[i];
+        q.u = h.velocity[i];
+        q.pressure = p[i];
+        q.number_density = n[i];
+      }
+    } catch (const SimulationError& e) {
+      failure = e.what();
+    }
+    float speed = 0.f;
+    bool finite = true;
+    for (const dist::Particle& q : next) {
+      finite = finite && std::isfinite(q.x.x) && std::isfinite(q.x.y) && std::isfinite(q.x.z) && std::isfinite(q.u.x) &&
+               std::isfinite(q.u.y) && std::isfinite(q.u.z);
+      speed = std::max(speed, norm(q.u));
+    }
+    const double max_speed = comm.max(finite && failure.empty() ? static_cast<double>(speed) : INFINITY);
+    if (!(max_speed <= static_cast<double>(scene.solver.max_speed)))
+      throw SimulationError(detail::concat("distributed FGN step ", steps + 1, ": ",
+                                           failure.empty() ? "a particle went faster than solver.max_speed or non-finite"
+                                                           : failure),
+                            steps + 1);
+    owned = std::move(next);
+    dist::migrate(comm, share->slabs, owned);
+    steps += 1;
+    stats.step = steps;
+    stats.max_speed = static_cast<float>(max_speed);
+    stats.fluid = comm.sum(static_cast<std::uint64_t>(owned.size()));
+    stats.removed = removed;
+  }
+};
+
+DistributedFgnSolver::DistributedFgnSolver(const dist::Communicator& comm, const Scene& scene, const nn::FgnModel& model,
+                                           const std::string& model_path, int axis, int rebalance_every)
+    : impl_(std::make_unique<Impl>(comm, scene, model, model_path, axis, rebalance_every)) {}
+DistributedFgnSolver::~DistributedFgnSolver() = default;
+void DistributedFgnSolver::step() { impl_->step(); }
+std::int64_t DistributedFgnSolver::steps_taken() const { return impl_->steps; }
+double DistributedFgnSolver::time() const { return static_cast<double>(impl_->steps) * impl_->scene.physics.dt; }
+const DistributedFgnStats& DistributedFgnSolver::last_stats() const { return impl_->stats; }
+const std::vector<dist::Particle>& DistributedFgnSolver::owned() const { return impl_->share->owned; }
+std::vector<dist::Particle> DistributedFgnSolver::gather_fluid() const { return impl_->share->gather_all(); }
+
+}  // namespace fgn

@@ -1,0 +1,70 @@
+#include "distributed_share.hpp"
+
+#include <algorithm>
+#include <cstring>
+
+namespace fgn {
+namespace {
+float along(Vec3 x, int axis) { return axis == 0 ? x.x : axis == 1 ? x.y : x.z; }
+}  // namespace
+
+RankShare::RankShare(const dist::Communicator& c, const HostParticles& initial, int ax, float width)
+    : comm(c), axis(ax), ghost_width(width) {
+  const std::size_t nb = initial.counts().boundary();
+  for (std::size_t i = 0; i < nb; ++i) boundary_all.push_back(initial.position[i], Vec3{}, initial.kind[i]);
+  for (std::size_t i = nb; i < initial.size(); ++i)
+    if (static_cast<int>((i - nb) % static_cast<std::size_t>(comm.size())) == comm.rank())
+      owned.push_back({initial.position[i], initial.velocity[i], 0.f, 0.f, static_cast<std::uint32_t>(i)});
+  rebalance();
+}
+
+void RankShare::rebalance() {
+  std::vector<Vec3> xs;
+  xs.reserve(owned.size());
+  for (const dist::Particle& q : owned) xs.push_back(q.x);
+  slabs = dist::SlabDecomposition::balanced(comm, {xs.data(), xs.size()}, axis);
+  dist::migrate(comm, slabs, owned);
+  const float lo = slabs.lo(comm.rank()) - ghost_width, hi = slabs.hi(comm.rank()) + ghost_width;
+  std::vector<float> old_pressure(boundary_all.size(), 0.f);
+  for (std::size_t k = 0; k < boundary_local.size(); ++k) old_pressure[boundary_local[k]] = boundary_pressure[k];
+  boundary_local.clear();
+  nd_local = 0;
+  for (std::size_t i = 0; i < boundary_all.size(); ++i) {  // dummy then wall, as boundary_all
+    const float a = along(boundary_all.position[i], axis);
+    if (a < lo || a >= hi) continue;
+    boundary_local.push_back(static_cast<std::uint32_t>(i));
+    if (boundary_all.kind[i] == ParticleKind::dummy) ++nd_local;
+  }
+  boundary_pressure.assign(boundary_local.size(), 0.f);
+  for (std::size_t k = 0; k < boundary_local.size(); ++k) boundary_pressure[k] = old_pressure[boundary_local[k]];
+}
+
+std::uint64_t RankShare::remove_outside(const Aabb& domain) {
+  const Vec3 lo = domain.min, hi = domain.max;
+  const std::size_t before = owned.size();
+  owned.erase(std::remove_if(owned.begin(), owned.end(),
+                             [&](const dist::Particle& q) {
+                               const Vec3 v = q.x;
+                               return !(v.x >= lo.x && v.x <= hi.x && v.y >= lo.y && v.y <= hi.y && v.z >= lo.z &&
+                                        v.z <= hi.z);
+                             }),
+              owned.end());
+  return comm.sum(static_cast<std::uint64_t>(before - owned.size()));
+}
+
+std::vector<dist::Particle> RankShare::gather_all() const {
+  std::vector<std::uint8_t> bytes(owned.size() * sizeof(dist::Particle));
+  if (!owned.empty()) std::memcpy(bytes.data(), owned.data(), bytes.size());
+  std::vector<std::vector<std::uint8_t>> send(static_cast<std::size_t>(comm.size()));
+  send[0] = std::move(bytes);
+  std::vector<dist::Particle> all;
+  for (const auto& b : comm.exchange(send)) {
+    const std::size_t k = b.size() / sizeof(dist::Particle), at = all.size();
+    all.resize(at + k);
+    if (k > 0) std::memcpy(all.data() + at, b.data(), b.size());
+  }
+  std::sort(all.begin(), all.end(), [](const dist::Particle& a, const dist::Particle& b) { return a.id < b.id; });
+  return all;
+}
+
+}  // namespace fgn

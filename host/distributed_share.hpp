@@ -1,0 +1,39 @@
+// What one rank holds in a distributed run (docs/distributed.md): its own fluid particles, the
+// scene's wall and dummy particles within its slab grown by the ghost width, and the slabs. Shared
+// by the distributed solvers; private to host/.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "fgn/distributed.hpp"
+#include "fgn/particles.hpp"
+#include "fgn/scene.hpp"
+
+namespace fgn {
+
+class RankShare {
+ public:
+  // From the scene's particles (every rank passes the same): an interleaved first share of the fluid
+  // (ids are indices into `initial`), then balanced slabs (collective).
+  RankShare(const dist::Communicator& comm, const HostParticles& initial, int axis, float ghost_width);
+
+  // Slabs on the present distribution, the particles to their owners, this rank's boundary (collective).
+  void rebalance();
+  // Removes this rank's fluid outside the closed box; returns how many every rank removed (collective).
+  std::uint64_t remove_outside(const Aabb& domain);
+  // Every rank's fluid particles sorted by id, on rank 0 (empty on the others; collective).
+  std::vector<dist::Particle> gather_all() const;
+
+  dist::Communicator comm;
+  int axis;
+  float ghost_width;
+  dist::SlabDecomposition slabs;
+  std::vector<dist::Particle> owned;
+  HostParticles boundary_all;                 // the scene's wall and dummy particles; id = index
+  std::vector<std::uint32_t> boundary_local;  // this rank's: indices into boundary_all, dummy first
+  std::vector<float> boundary_pressure;       // per local boundary particle
+  std::uint32_t nd_local = 0;                 // dummy particles among them
+};
+
+}  // namespace fgn

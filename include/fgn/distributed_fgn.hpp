@@ -1,0 +1,56 @@
+// The FGN simulator over MPI ranks (docs/distributed.md), CPU backend. FGN has no global solve, so
+// each rank runs the single-rank step (FgnSolver) on its own fluid, the ghost copies of the fluid
+// within distributed_fgn_ghost_width_l0 of its slab and its share of the boundary, and keeps the
+// results of its own particles: exact, as every quantity of an owned particle depends only on
+// particles within that depth (the chain of the graphs, message-passing layers, number density and
+// gradient). One ghost exchange and one migration per step.
+//
+// Not yet: emitters and sinks, moving boundaries, the CUDA backend.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "fgn/distributed.hpp"
+#include "fgn/mps_constants.hpp"
+#include "fgn/nn/model.hpp"
+#include "fgn/scene.hpp"
+
+namespace fgn {
+
+// Ghost depth, in l0: 2 advection layers at 1.86 l0, the collision's 0.92 l0, the number density at
+// 2.1 l0, 2 pressure layers at 1.705 l0 and the gradient at 2.1 l0 (12.25 l0 for the paper's
+// architecture), plus a step's travel. Models with other layer counts or radii get their own chain.
+float distributed_fgn_ghost_width_l0(const nn::FgnModel& model, float re_n_l0);
+
+struct DistributedFgnStats {
+  std::int64_t step = 0;
+  float max_speed = 0;          // over every rank's fluid
+  std::uint64_t fluid = 0;      // every rank's
+  std::uint64_t removed = 0;    // left the domain, every rank's
+};
+
+class DistributedFgnSolver {
+ public:
+  // Every rank passes the same scene and model (collective).
+  DistributedFgnSolver(const dist::Communicator& comm, const Scene& scene, const nn::FgnModel& model,
+                       const std::string& model_path, int axis = 0, int rebalance_every = 100);
+  ~DistributedFgnSolver();
+
+  void step();  // collective; throws SimulationError (every rank) with the state of before the step
+  std::int64_t steps_taken() const;
+  double time() const;
+  const DistributedFgnStats& last_stats() const;
+  // This rank's fluid particles.
+  const std::vector<dist::Particle>& owned() const;
+  // Every rank's fluid particles sorted by id, on rank 0 (empty on the others; collective).
+  std::vector<dist::Particle> gather_fluid() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fgn
