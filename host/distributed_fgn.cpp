@@ -29,22 +29,33 @@ struct DistributedFgnSolver::Impl {
   LatticeConstants lattice;
   int rebalance_every;
   std::unique_ptr<RankShare> share;
-  Context ctx{Backend::cpu};
+  Context ctx;
   std::int64_t steps = 0;
   std::uint64_t removed = 0;
   DistributedFgnStats stats;
 
-  Impl(const dist::Communicator& cm, const Scene& s, const nn::FgnModel& m, const std::string& path, int axis, int every)
-      : comm(cm), scene(s), model(m), model_path(path), rebalance_every(every) {
+  Impl(const dist::Communicator& cm, const Scene& s, const nn::FgnModel& m, const std::string& path, Backend backend,
+       int axis, int every, const SolverState* saved)
+      : comm(cm), scene(s), model(m), model_path(path), rebalance_every(every), ctx(backend) {
     FGN_EXPECTS(s.emitters.empty() && s.sinks.empty(), s.name, ": the distributed FGN solver has no emitters or sinks yet");
     FGN_EXPECTS(!has_moving_boundaries(s), s.name, ": the distributed FGN solver has no moving boundaries yet");
     nn::check_model_for_scene(model, model_path, scene);
-    const HostParticles initial = build_particles(s);
-    lattice = initial_lattice_constants(initial, s.physics.l0, s.solver.mps.re_number_density, s.solver.mps.re_laplacian);
-    // Every rank's local run works on the whole scene's domain.
-    if (!scene.domain) scene.domain = scene_domain(s, initial);
     const float width = distributed_fgn_ghost_width_l0(model, s.solver.mps.re_number_density) * s.physics.l0;
-    share = std::make_unique<RankShare>(comm, initial, axis, width);
+    // Every rank's local run works on the whole run's domain.
+    if (saved) {
+      lattice = saved->lattice;
+      scene.domain = saved->domain;
+      steps = saved->step;
+      removed = saved->removed;
+      share = std::make_unique<RankShare>(comm, *saved, axis, width);
+    } else {
+      const HostParticles initial = build_particles(s);
+      lattice = initial_lattice_constants(initial, s.physics.l0, s.solver.mps.re_number_density, s.solver.mps.re_laplacian);
+      if (!scene.domain) scene.domain = scene_domain(s, initial);
+      share = std::make_unique<RankShare>(comm, initial, axis, width);
+    }
+    stats.step = steps;
+    stats.removed = removed;
     stats.fluid = comm.sum(static_cast<std::uint64_t>(share->owned.size()));
   }
 
@@ -108,8 +119,16 @@ struct DistributedFgnSolver::Impl {
 };
 
 DistributedFgnSolver::DistributedFgnSolver(const dist::Communicator& comm, const Scene& scene, const nn::FgnModel& model,
-                                           const std::string& model_path, int axis, int rebalance_every)
-    : impl_(std::make_unique<Impl>(comm, scene, model, model_path, axis, rebalance_every)) {}
+                                           const std::string& model_path, Backend backend, int axis,
+                                           int rebalance_every)
+    : impl_(std::make_unique<Impl>(comm, scene, model, model_path, backend, axis, rebalance_every, nullptr)) {}
+DistributedFgnSolver::DistributedFgnSolver(const dist::Communicator& comm, const Scene& scene, const SolverState& state,
+                                           const nn::FgnModel& model, const std::string& model_path, Backend backend,
+                                           int axis, int rebalance_every)
+    : impl_(std::make_unique<Impl>(comm, scene, model, model_path, backend, axis, rebalance_every, &state)) {}
+SolverState DistributedFgnSolver::state() const {
+  return impl_->share->state(impl_->steps, impl_->removed, impl_->lattice, *impl_->scene.domain);
+}
 DistributedFgnSolver::~DistributedFgnSolver() = default;
 void DistributedFgnSolver::step() { impl_->step(); }
 std::int64_t DistributedFgnSolver::steps_taken() const { return impl_->steps; }

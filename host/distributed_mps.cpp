@@ -71,19 +71,30 @@ struct DistributedMpsSolver::Impl {
   std::uint64_t removed = 0;
   DistributedMpsStats stats;
 
-  Impl(const dist::Communicator& cm, const Scene& s, int axis, int every)
+  Impl(const dist::Communicator& cm, const Scene& s, int axis, int every, const SolverState* saved)
       : comm(cm), scene(s), settings(s.solver.mps), rebalance_every(every) {
     FGN_EXPECTS(s.emitters.empty() && s.sinks.empty(), s.name, ": the distributed MPS solver has no emitters or sinks yet");
     FGN_EXPECTS(!has_moving_boundaries(s), s.name, ": the distributed MPS solver has no moving boundaries yet");
-    const HostParticles initial = build_particles(s);
-    lattice = initial_lattice_constants(initial, s.physics.l0, settings.re_number_density, settings.re_laplacian);
+    const float width = distributed_ghost_width_l0 * s.physics.l0;
+    if (saved) {
+      lattice = saved->lattice;
+      domain = saved->domain;
+      steps = saved->step;
+      removed = saved->removed;
+      share = std::make_unique<RankShare>(comm, *saved, axis, width);
+    } else {
+      const HostParticles initial = build_particles(s);
+      lattice = initial_lattice_constants(initial, s.physics.l0, settings.re_number_density, settings.re_laplacian);
+      domain = scene_domain(s, initial);
+      share = std::make_unique<RankShare>(comm, initial, axis, width);
+    }
     c = detail::mps::make_coefficients(s, lattice);
-    domain = scene_domain(s, initial);
     const GridSpec spec = make_grid(domain.min, domain.max, c.re_lap);
     boundary_grid.set_spec(spec);
     fluid_grid.set_spec(spec);
-    share = std::make_unique<RankShare>(comm, initial, axis, distributed_ghost_width_l0 * s.physics.l0);
     bin_boundary();
+    stats.step = steps;
+    stats.removed = removed;
     stats.fluid = comm.sum(static_cast<std::uint64_t>(share->owned.size()));
   }
 
@@ -342,7 +353,13 @@ struct DistributedMpsSolver::Impl {
 
 DistributedMpsSolver::DistributedMpsSolver(const dist::Communicator& comm, const Scene& scene, int axis,
                                            int rebalance_every)
-    : impl_(std::make_unique<Impl>(comm, scene, axis, rebalance_every)) {}
+    : impl_(std::make_unique<Impl>(comm, scene, axis, rebalance_every, nullptr)) {}
+DistributedMpsSolver::DistributedMpsSolver(const dist::Communicator& comm, const Scene& scene, const SolverState& state,
+                                           int axis, int rebalance_every)
+    : impl_(std::make_unique<Impl>(comm, scene, axis, rebalance_every, &state)) {}
+SolverState DistributedMpsSolver::state() const {
+  return impl_->share->state(impl_->steps, impl_->removed, impl_->lattice, impl_->domain);
+}
 DistributedMpsSolver::~DistributedMpsSolver() = default;
 void DistributedMpsSolver::step() { impl_->step(); }
 std::int64_t DistributedMpsSolver::steps_taken() const { return impl_->steps; }

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cstring>
 
+#include "fgn/error.hpp"
+
 namespace fgn {
 namespace {
 float along(Vec3 x, int axis) { return axis == 0 ? x.x : axis == 1 ? x.y : x.z; }
@@ -16,6 +18,48 @@ RankShare::RankShare(const dist::Communicator& c, const HostParticles& initial, 
     if (static_cast<int>((i - nb) % static_cast<std::size_t>(comm.size())) == comm.rank())
       owned.push_back({initial.position[i], initial.velocity[i], 0.f, 0.f, static_cast<std::uint32_t>(i)});
   rebalance();
+}
+
+RankShare::RankShare(const dist::Communicator& c, const SolverState& st, int ax, float width)
+    : comm(c), axis(ax), ghost_width(width) {
+  check_solver_state(st, "distributed run: the saved state");
+  const HostParticles& h = st.particles;
+  const std::size_t nb = h.counts().boundary();
+  for (std::size_t i = 0; i < nb; ++i) {
+    FGN_EXPECTS(st.id[i] == i, "distributed run: the saved state's boundary particle ", i, " has id ", st.id[i],
+                " (boundary ids are their indices)");
+    boundary_all.push_back(h.position[i], Vec3{}, h.kind[i]);
+  }
+  for (std::size_t i = nb; i < h.size(); ++i)
+    if (static_cast<int>((i - nb) % static_cast<std::size_t>(comm.size())) == comm.rank())
+      owned.push_back({h.position[i], h.velocity[i], st.pressure[i], st.number_density[i], st.id[i]});
+  rebalance();
+  // The walls' pressures (the CG's warm start) of this rank's boundary.
+  for (std::size_t k = 0; k < boundary_local.size(); ++k) boundary_pressure[k] = st.pressure[boundary_local[k]];
+}
+
+SolverState RankShare::state(std::int64_t step, std::size_t removed, const LatticeConstants& lattice,
+                             const Aabb& domain) const {
+  const std::vector<dist::Particle> all = gather_all();
+  SolverState st;
+  st.step = step;
+  st.removed = removed;
+  st.lattice = lattice;
+  st.domain = domain;
+  if (comm.rank() != 0) return st;
+  for (std::size_t i = 0; i < boundary_all.size(); ++i) {
+    st.particles.push_back(boundary_all.position[i], Vec3{}, boundary_all.kind[i]);
+    st.pressure.push_back(0.f);  // a wall's pressure is rebuilt by the first step
+    st.number_density.push_back(0.f);
+    st.id.push_back(static_cast<std::uint32_t>(i));
+  }
+  for (const dist::Particle& q : all) {
+    st.particles.push_back(q.x, q.u, ParticleKind::fluid);
+    st.pressure.push_back(q.pressure);
+    st.number_density.push_back(q.number_density);
+    st.id.push_back(q.id);
+  }
+  return st;
 }
 
 void RankShare::rebalance() {

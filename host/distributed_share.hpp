@@ -9,6 +9,7 @@
 #include "fgn/distributed.hpp"
 #include "fgn/particles.hpp"
 #include "fgn/scene.hpp"
+#include "fgn/solver_state.hpp"
 
 namespace fgn {
 
@@ -17,6 +18,12 @@ class RankShare {
   // From the scene's particles (every rank passes the same): an interleaved first share of the fluid
   // (ids are indices into `initial`), then balanced slabs (collective).
   RankShare(const dist::Communicator& comm, const HostParticles& initial, int axis, float ghost_width);
+  // From a saved state (a checkpoint, which every rank reads): its boundary and its fluid, with their
+  // ids, pressures and number densities (collective).
+  RankShare(const dist::Communicator& comm, const SolverState& state, int axis, float ghost_width);
+  // The run's state for a checkpoint: every particle on rank 0 (boundary, then the fluid by id), an
+  // empty state on the others (collective).
+  SolverState state(std::int64_t step, std::size_t removed, const LatticeConstants& lattice, const Aabb& domain) const;
 
   // Slabs on the present distribution, the particles to their owners, this rank's boundary (collective).
   void rebalance();

@@ -54,12 +54,17 @@ if(FGN_FUZZ)
   add_subdirectory(fuzz)
 endif()
 
-# The MPI domain decomposition and the distributed MPS solver under mpirun with 1, 2 and 4 ranks
-# (CPU; --oversubscribe, so 4 ranks run on a 2-core machine, yielding when idle).
-if(FGN_HAVE_MPI)
-  add_executable(fgn_mpi_tests ${CMAKE_CURRENT_SOURCE_DIR}/mpi/test_distributed.cpp)
-  target_link_libraries(fgn_mpi_tests PRIVATE fgn_core GTest::gtest)
-  target_compile_definitions(fgn_mpi_tests PRIVATE FGN_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+# The MPI domain decomposition and the distributed solvers under mpirun with 1, 2 and 4 ranks (CPU;
+# --oversubscribe, so 4 ranks run on a 2-core machine, yielding when idle). A build without MPI runs
+# the same tests as one process (the one-rank communicator).
+add_executable(fgn_mpi_tests ${CMAKE_CURRENT_SOURCE_DIR}/mpi/test_distributed.cpp)
+target_link_libraries(fgn_mpi_tests PRIVATE fgn_core GTest::gtest)
+target_compile_definitions(fgn_mpi_tests PRIVATE FGN_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+target_include_directories(fgn_mpi_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+if(NOT FGN_HAVE_MPI)
+  add_test(NAME Mpi.OneProcessWithoutMpi COMMAND fgn_mpi_tests)
+  set_tests_properties(Mpi.OneProcessWithoutMpi PROPERTIES TIMEOUT 300 ENVIRONMENT "FGN_EXPECT_RANKS=1")
+else()
   foreach(ranks 1 2 4)
     add_test(NAME Mpi.On${ranks}Ranks
              COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} --oversubscribe ${MPIEXEC_PREFLAGS}

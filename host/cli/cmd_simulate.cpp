@@ -263,28 +263,37 @@ struct DistributedRun {
   std::function<std::int64_t()> steps_taken;
   std::function<double()> time;
   std::function<std::vector<dist::Particle>()> gather;
+  std::function<SolverState()> state;
   // The step log's row after a step (no newline) and the progress line's detail.
   std::function<std::string()> log_row, detail;
   std::string log_header;
 };
 
+// Where a distributed run writes, and what its checkpoints must match.
+struct DistributedFiles {
+  std::string out, log, checkpoint;
+  CheckpointRun identity;
+  std::string scene_text;
+};
+
 int run_distributed(const SimulateOptions& o, const Scene& scene, const std::string& solver,
-                    const std::string& model_path, Backend backend, const dist::Communicator& comm) {
-  FGN_EXPECTS(backend == Backend::cpu, "fgn simulate under mpirun (", comm.size(),
-              " ranks): the distributed solver runs on the CPU backend so far (--backend cpu)");
-  FGN_EXPECTS(o.resume.empty() && o.checkpoint_every <= 0, "fgn simulate under mpirun (", comm.size(),
-              " ranks): checkpoints (--checkpoint-every, --resume) are not available over several ranks yet");
+                    const std::string& model_path, Backend backend, const dist::Communicator& comm,
+                    const DistributedFiles& files, const Checkpoint* resumed) {
+  FGN_EXPECTS(backend == Backend::cpu || solver == "fgn", "fgn simulate under mpirun (", comm.size(),
+              " ranks): the distributed MPS solver runs on the CPU backend so far (--backend cpu)");
   FGN_EXPECTS(!o.guard, "fgn simulate under mpirun: --guard is not available over several ranks yet");
-  const std::string out = o.out.empty() ? default_output(scene) : o.out;
-  const std::string log_path = o.log.empty() ? default_log(out) : o.log;
+  const std::string& out = files.out;
+  const std::string& log_path = files.log;
   std::unique_ptr<DistributedMpsSolver> mps;
   std::unique_ptr<DistributedFgnSolver> fgn;
   DistributedRun run;
   if (solver == "fgn") {
-    fgn = std::make_unique<DistributedFgnSolver>(comm, scene, nn::load_model(model_path), model_path);
+    const nn::FgnModel model = nn::load_model(model_path);
+    fgn = resumed ? std::make_unique<DistributedFgnSolver>(comm, scene, resumed->state, model, model_path, backend)
+                  : std::make_unique<DistributedFgnSolver>(comm, scene, model, model_path, backend);
     DistributedFgnSolver* f = fgn.get();
     run = {[f] { f->step(); }, [f] { return f->steps_taken(); }, [f] { return f->time(); },
-           [f] { return f->gather_fluid(); },
+           [f] { return f->gather_fluid(); }, [f] { return f->state(); },
            [f] {
              const DistributedFgnStats& st = f->last_stats();
              return detail::concat(st.step, ",", f->time(), ",", st.max_speed, ",", st.fluid, ",", st.removed);
@@ -292,10 +301,11 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
            [f] { return detail::concat("max|u| ", f->last_stats().max_speed, " m/s, fluid ", f->last_stats().fluid); },
            "step,time_s,max_speed,fluid,removed"};
   } else {
-    mps = std::make_unique<DistributedMpsSolver>(comm, scene);
+    mps = resumed ? std::make_unique<DistributedMpsSolver>(comm, scene, resumed->state)
+                  : std::make_unique<DistributedMpsSolver>(comm, scene);
     DistributedMpsSolver* m = mps.get();
     run = {[m] { m->step(); }, [m] { return m->steps_taken(); }, [m] { return m->time(); },
-           [m] { return m->gather_fluid(); },
+           [m] { return m->gather_fluid(); }, [m] { return m->state(); },
            [m] {
              const DistributedMpsStats& st = m->last_stats();
              return detail::concat(st.step, ",", m->time(), ",", st.cg_iterations, ",", st.cg_converged ? 1 : 0, ",",
@@ -314,7 +324,7 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     TrajectoryMetadata meta;
     meta.scene = scene.name;
     meta.solver = solver;
-    meta.backend = detail::concat("cpu, ", comm.size(), " MPI ranks");
+    meta.backend = detail::concat(to_string(backend), ", ", comm.size(), " MPI ranks");
     meta.git_commit = git_commit();
     meta.l0 = scene.physics.l0;
     meta.dt = scene.physics.dt;
@@ -324,10 +334,30 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     TrajectoryWriterOptions wopt;
     wopt.overwrite = o.overwrite;
     wopt.compress = o.compress;
-    writer = std::make_unique<TrajectoryWriter>(out, meta, initial, wopt);
-    log = open_output(log_path, "the step log");
-    std::fprintf(log.get(), "%s\n", run.log_header.c_str());
+    if (resumed) {
+      writer = std::make_unique<TrajectoryWriter>(TrajectoryWriter::reopen(out, resumed->state.step, wopt));
+      log = continue_log(log_path, resumed->state.step, run.log_header.c_str());
+    } else {
+      writer = std::make_unique<TrajectoryWriter>(out, meta, initial, wopt);
+      std::error_code ec;
+      std::filesystem::remove(files.checkpoint, ec);  // it belonged to the trajectory just replaced
+      log = open_output(log_path, "the step log");
+      std::fprintf(log.get(), "%s\n", run.log_header.c_str());
+    }
   });
+  std::int64_t checkpointed = resumed ? resumed->state.step : -1;
+  const auto save_checkpoint = [&] {
+    if (o.checkpoint_every <= 0 || run.steps_taken() == checkpointed) return;
+    Checkpoint ck;
+    ck.run = files.identity;
+    ck.state = run.state();  // collective; every particle on rank 0
+    ck.scene_text = files.scene_text;
+    on_root(comm, [&] {
+      std::fflush(log.get());
+      write_checkpoint(files.checkpoint, ck);
+    });
+    checkpointed = run.steps_taken();
+  };
   const auto frame = [&] {
     const std::vector<dist::Particle> all = run.gather();
     on_root(comm, [&] {
@@ -346,13 +376,13 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     });
   };
   if (!o.quiet && comm.rank() == 0)
-    std::fprintf(stderr, "fgn simulate: %s (%s) on %d MPI ranks (CPU), %s, %lld steps of %g s, writing %s\n",
-                 scene.name.c_str(), o.scene.c_str(), comm.size(), solver.c_str(),
+    std::fprintf(stderr, "fgn simulate: %s (%s) on %d MPI ranks (%s), %s, %lld steps of %g s, writing %s\n",
+                 scene.name.c_str(), o.scene.c_str(), comm.size(), to_string(backend), solver.c_str(),
                  static_cast<long long>(scene.run.steps), scene.physics.dt, out.c_str());
-  frame();
+  if (!resumed) frame();
   interrupted = 0;
   auto previous = std::signal(SIGINT, on_interrupt);
-  Progress progress("step", scene.run.steps, o.quiet || comm.rank() != 0, 0);
+  Progress progress("step", scene.run.steps, o.quiet || comm.rank() != 0, run.steps_taken());
   int rc = 0;
   try {
     while (run.steps_taken() < scene.run.steps) {
@@ -362,6 +392,7 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
       // Every rank stops at the same step when any was interrupted.
       const bool stop = comm.max(interrupted ? 1.0 : 0.0) > 0;
       if (step % scene.output.every == 0 || step == scene.run.steps || stop) frame();
+      if (o.checkpoint_every > 0 && (step % o.checkpoint_every == 0 || step == scene.run.steps || stop)) save_checkpoint();
       progress.update(step, detail::concat("t=", run.time(), " s, ", run.detail()));
       if (stop) {
         progress.finish();
@@ -378,6 +409,7 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
   }
   std::signal(SIGINT, previous);
   progress.finish();
+  if (rc == 0) save_checkpoint();  // a run with nothing left to do still ends with one
   if (!o.quiet && comm.rank() == 0 && rc == 0)
     std::fprintf(stderr, "done: %lld steps in %.2f s on %d ranks, %zu frames in %s\n",
                  static_cast<long long>(run.steps_taken()), progress.elapsed_s(), comm.size(), writer->frames_written(),
@@ -409,7 +441,6 @@ int run_simulation(const SimulateOptions& o) {
     FGN_EXPECTS(std::ifstream(model_path).good(), "model file ", model_path,
                 " not found (train one with fgn train, or pass --model)");
   }
-  if (comm.size() > 1) return run_distributed(o, scene, solver, model_path, backend, comm);
 
   // What a run continued from a checkpoint must match.
   CheckpointRun identity;
@@ -449,6 +480,10 @@ int run_simulation(const SimulateOptions& o) {
     }
     FGN_EXPECTS(resumed.state.step <= scene.run.steps, ckpt_path, ": the checkpoint is at step ", resumed.state.step,
                 ", beyond the run's last step ", scene.run.steps, " (--steps or the scene's run.steps)");
+  }
+  if (comm.size() > 1) {
+    const DistributedFiles files{out, log_path, ckpt_path, identity, scene_text};
+    return run_distributed(o, scene, solver, model_path, backend, comm, files, resuming ? &resumed : nullptr);
   }
 
   // A resumed run needs no initial lattice: its state and constants are the checkpoint's.

@@ -1,11 +1,12 @@
-// The FGN simulator over MPI ranks (docs/distributed.md), CPU backend. FGN has no global solve, so
+// The FGN simulator over MPI ranks (docs/distributed.md), on the CPU or the GPU (each rank's step
+// runs on the backend given; the exchanges go through host memory). FGN has no global solve, so
 // each rank runs the single-rank step (FgnSolver) on its own fluid, the ghost copies of the fluid
 // within distributed_fgn_ghost_width_l0 of its slab and its share of the boundary, and keeps the
 // results of its own particles: exact, as every quantity of an owned particle depends only on
 // particles within that depth (the chain of the graphs, message-passing layers, number density and
 // gradient). One ghost exchange and one migration per step.
 //
-// Not yet: emitters and sinks, moving boundaries, the CUDA backend.
+// Not yet: emitters and sinks, moving boundaries, device buffers in the exchanges.
 #pragma once
 
 #include <cstdint>
@@ -13,10 +14,12 @@
 #include <string>
 #include <vector>
 
+#include "fgn/backend.hpp"
 #include "fgn/distributed.hpp"
 #include "fgn/mps_constants.hpp"
 #include "fgn/nn/model.hpp"
 #include "fgn/scene.hpp"
+#include "fgn/solver_state.hpp"
 
 namespace fgn {
 
@@ -36,8 +39,15 @@ class DistributedFgnSolver {
  public:
   // Every rank passes the same scene and model (collective).
   DistributedFgnSolver(const dist::Communicator& comm, const Scene& scene, const nn::FgnModel& model,
-                       const std::string& model_path, int axis = 0, int rebalance_every = 100);
+                       const std::string& model_path, Backend backend = Backend::cpu, int axis = 0,
+                       int rebalance_every = 100);
+  // Continues a run from a saved state, as DistributedMpsSolver's constructor of this form.
+  DistributedFgnSolver(const dist::Communicator& comm, const Scene& scene, const SolverState& state,
+                       const nn::FgnModel& model, const std::string& model_path, Backend backend = Backend::cpu,
+                       int axis = 0, int rebalance_every = 100);
   ~DistributedFgnSolver();
+  // The run's state: every particle on rank 0, empty on the others (collective).
+  SolverState state() const;
 
   void step();  // collective; throws SimulationError (every rank) with the state of before the step
   std::int64_t steps_taken() const;

@@ -16,6 +16,7 @@
 #include "fgn/distributed.hpp"
 #include "fgn/mps_constants.hpp"
 #include "fgn/scene.hpp"
+#include "fgn/solver_state.hpp"
 
 namespace fgn {
 
@@ -39,6 +40,13 @@ class DistributedMpsSolver {
   // Every rank passes the same scene; each builds it and keeps its share (collective). Slabs along
   // `axis`, rebalanced every `rebalance_every` steps.
   DistributedMpsSolver(const dist::Communicator& comm, const Scene& scene, int axis = 0, int rebalance_every = 100);
+  // Continues a run from a saved state (a checkpoint of a run on any number of ranks; every rank
+  // passes the same state). The continuation equals the uninterrupted run to within rounding (the
+  // slabs, and with them the order of sums, start afresh).
+  DistributedMpsSolver(const dist::Communicator& comm, const Scene& scene, const SolverState& state, int axis = 0,
+                       int rebalance_every = 100);
+  // The run's state: every particle on rank 0, empty on the others (collective).
+  SolverState state() const;
   ~DistributedMpsSolver();
 
   void step();  // collective; throws SimulationError (every rank) with the state of before the step

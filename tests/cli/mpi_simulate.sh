@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # fgn simulate under mpirun, as a user runs it: 2 ranks give the trajectory of one rank with MPS and
-# with FGN (same frames, the same particles, positions within 10⁻⁵ m); bad input stops every rank with exit status 2 and
+# with FGN (same frames, the same particles, positions within 10⁻⁵ m), also when stopped at a
+# checkpoint and resumed on 2 ranks or on 1; bad input stops every rank with exit status 2 and
 # the message, without hanging.
 #   tests/cli/mpi_simulate.sh FGN_BINARY COMPARE_TOOL MPIEXEC WORK_DIR
 set -euo pipefail
@@ -22,6 +23,16 @@ mpirun_n() { local n=$1; shift; timeout 300 "$mpiexec" -n "$n" --oversubscribe "
 mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o two.h5 --quiet
 [ -s two_steps.csv ] && [ "$(wc -l < two_steps.csv)" -eq 61 ] || fail "the 2-rank run wrote no step log of 60 steps"
 "$compare" --by-id 1e-5 two.h5 one.h5 || fail "the 2-rank trajectory differs from the 1-rank one"
+# Checkpoints: 40 steps on 2 ranks, then resumed to 60 on 2 ranks, and (from a copy) on 1 rank; both
+# end as the uninterrupted run.
+mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o part.h5 --steps 40 --checkpoint-every 20 --quiet
+[ -s part.ckpt.h5 ] || fail "the 2-rank run wrote no checkpoint"
+cp part.h5 part1.h5 && cp part.ckpt.h5 part1.ckpt.h5 && cp part_steps.csv part1_steps.csv
+mpirun_n 2 "$fgn" simulate dam.json --backend cpu --steps 60 --checkpoint-every 20 --resume part.h5 --quiet
+"$compare" --by-id 1e-5 part.h5 one.h5 || fail "the resumed 2-rank trajectory differs from the uninterrupted one"
+[ "$(wc -l < part_steps.csv)" -eq 61 ] || fail "the resumed step log does not hold 60 steps"
+"$fgn" simulate dam.json --backend cpu --steps 60 --checkpoint-every 20 --resume part1.h5 --quiet
+"$compare" --by-id 1e-5 part1.h5 one.h5 || fail "the 2-rank checkpoint resumed on 1 rank differs from the uninterrupted run"
 # FGN with the shipped model likewise.
 "$fgn" simulate dam.json --solver fgn --backend cpu -o one_fgn.h5 --quiet
 mpirun_n 2 "$fgn" simulate dam.json --solver fgn --backend cpu -o two_fgn.h5 --quiet
@@ -39,7 +50,8 @@ expect_error() {  # expect_error PATTERN COMMAND...
 }
 # An existing output file: only rank 0 sees it; every rank stops.
 expect_error "two.h5" mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o two.h5 --quiet
-expect_error "checkpoints" mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o c.h5 --checkpoint-every 5 --quiet
+expect_error "guard" mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o c.h5 --guard --quiet
+expect_error "dt" mpirun_n 2 "$fgn" simulate dam.json --backend cpu --steps 60 --dt 0.001 --resume part.h5 --quiet
 sed 's/"l0": 0.05/"l0": -1/' dam.json > bad.json
 expect_error "physics.l0" mpirun_n 2 "$fgn" simulate bad.json --backend cpu -o b.h5 --quiet
 echo "mpi_simulate: ok"

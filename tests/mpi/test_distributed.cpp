@@ -20,6 +20,7 @@
 #include "fgn/nn/model.hpp"
 #include "fgn/mps.hpp"
 #include "fgn/scene.hpp"
+#include "test_util.hpp"
 
 namespace fgn::dist {
 namespace {
@@ -228,7 +229,7 @@ TEST(DistributedFgn, EqualsTheSingleRankSolver) {
   EXPECT_NEAR(distributed_fgn_ghost_width_l0(model, 2.1f), 12.25f + 1.75f, 1e-4f);
   Context ctx(Backend::cpu);
   FgnSolver single(ctx, scene, initial, model, path);
-  DistributedFgnSolver multi(comm, scene, model, path, 0, 25);
+  DistributedFgnSolver multi(comm, scene, model, path, Backend::cpu, 0, 25);
   const int steps = 40;
   for (int k = 0; k < steps; ++k) {
     single.step();
@@ -255,6 +256,28 @@ TEST(DistributedFgn, EqualsTheSingleRankSolver) {
   EXPECT_LT(worst_x, 1e-5) << comm.size() << " ranks";
   EXPECT_GT(moved, 0.02);
   std::printf("distributed FGN on %d ranks after %d steps: max |dx| %.3g m\n", comm.size(), steps, worst_x);
+}
+
+// Each rank's step on the GPU (ranks sharing one card): the same run as the CPU's.
+TEST(DistributedFgnCuda, AgreesWithTheCpuRun) {
+  FGN_REQUIRE_CUDA();
+  const Communicator comm = Communicator::world();
+  const Scene scene = parse_scene(dam_json, "dam.json");
+  const std::string path = std::string(FGN_SOURCE_DIR) + "/models/fgn_default.h5";
+  const nn::FgnModel model = nn::load_model(path);
+  DistributedFgnSolver cpu(comm, scene, model, path, Backend::cpu), gpu(comm, scene, model, path, Backend::cuda);
+  for (int k = 0; k < 20; ++k) {
+    cpu.step();
+    gpu.step();
+  }
+  const std::vector<Particle> a = cpu.gather_fluid(), b = gpu.gather_fluid();
+  ASSERT_EQ(a.size(), b.size());
+  double worst = 0;
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    ASSERT_EQ(a[k].id, b[k].id);
+    worst = std::max(worst, static_cast<double>(norm(a[k].x - b[k].x)));
+  }
+  EXPECT_LT(worst, 1e-4);
 }
 
 }  // namespace
