@@ -239,6 +239,28 @@ OutputFile continue_log(const std::string& path, std::int64_t last_step, const c
   return f;
 }
 
+// The trajectory's description of a run, and the writer's options.
+TrajectoryMetadata run_metadata(const Scene& scene, const std::string& solver, const std::string& backend) {
+  TrajectoryMetadata meta;
+  meta.scene = scene.name;
+  meta.solver = solver;
+  meta.backend = backend;
+  meta.git_commit = git_commit();
+  meta.l0 = scene.physics.l0;
+  meta.dt = scene.physics.dt;
+  meta.density = scene.physics.density;
+  meta.viscosity = scene.physics.viscosity;
+  meta.gravity = scene.physics.gravity;
+  return meta;
+}
+TrajectoryWriterOptions writer_options(const SimulateOptions& o, const Scene& scene) {
+  TrajectoryWriterOptions w;
+  w.overwrite = o.overwrite;
+  w.compress = o.compress;
+  w.moving_boundary = has_moving_boundaries(scene);
+  return w;
+}
+
 // Runs `f` on rank 0 and tells every rank whether it failed: an error there (an existing file, a
 // full disk) then stops all ranks together instead of leaving them waiting.
 template <class F>
@@ -255,9 +277,7 @@ void on_root(const dist::Communicator& comm, F&& f) {
     throw Error(comm.rank() == 0 ? error : "rank 0 failed (its message says why)");
 }
 
-// The same run over the ranks of mpirun (docs/distributed.md): the distributed MPS solver, rank 0
-// writing the trajectory (every rank's fluid, by id) and the step log.
-// What the loop needs of a distributed solver.
+// What the loop of a distributed run needs of its solver.
 struct DistributedRun {
   std::function<void()> step;
   std::function<std::int64_t()> steps_taken;
@@ -276,6 +296,8 @@ struct DistributedFiles {
   std::string scene_text;
 };
 
+// The run over the ranks of mpirun (docs/distributed.md): the distributed MPS or FGN solver, rank 0
+// writing the trajectory (every rank's fluid, by id), the step log and the checkpoints.
 int run_distributed(const SimulateOptions& o, const Scene& scene, const std::string& solver,
                     const std::string& model_path, Backend backend, const dist::Communicator& comm,
                     const DistributedFiles& files, const Checkpoint* resumed) {
@@ -321,19 +343,9 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
   std::unique_ptr<TrajectoryWriter> writer;
   OutputFile log;
   on_root(comm, [&] {
-    TrajectoryMetadata meta;
-    meta.scene = scene.name;
-    meta.solver = solver;
-    meta.backend = detail::concat(to_string(backend), ", ", comm.size(), " MPI ranks");
-    meta.git_commit = git_commit();
-    meta.l0 = scene.physics.l0;
-    meta.dt = scene.physics.dt;
-    meta.density = scene.physics.density;
-    meta.viscosity = scene.physics.viscosity;
-    meta.gravity = scene.physics.gravity;
-    TrajectoryWriterOptions wopt;
-    wopt.overwrite = o.overwrite;
-    wopt.compress = o.compress;
+    const TrajectoryMetadata meta =
+        run_metadata(scene, solver, detail::concat(to_string(backend), ", ", comm.size(), " MPI ranks"));
+    const TrajectoryWriterOptions wopt = writer_options(o, scene);
     if (resumed) {
       writer = std::make_unique<TrajectoryWriter>(TrajectoryWriter::reopen(out, resumed->state.step, wopt));
       log = continue_log(log_path, resumed->state.step, run.log_header.c_str());
@@ -503,21 +515,9 @@ int run_simulation(const SimulateOptions& o) {
     run = std::make_unique<MpsRunner>(ctx, scene, initial, o.timing, o.guard);
   }
 
-  TrajectoryMetadata meta;
-  meta.scene = scene.name;
-  meta.solver = solver;
-  meta.backend = to_string(backend);
-  meta.git_commit = git_commit();
-  meta.l0 = scene.physics.l0;
-  meta.dt = scene.physics.dt;
-  meta.density = scene.physics.density;
-  meta.viscosity = scene.physics.viscosity;
-  meta.gravity = scene.physics.gravity;
-  TrajectoryWriterOptions wopt;
-  wopt.overwrite = o.overwrite;
-  wopt.compress = o.compress;
-  const bool moving = has_moving_boundaries(scene);
-  wopt.moving_boundary = moving;
+  const TrajectoryMetadata meta = run_metadata(scene, solver, to_string(backend));
+  const TrajectoryWriterOptions wopt = writer_options(o, scene);
+  const bool moving = wopt.moving_boundary;
   TrajectoryWriter writer = resuming ? TrajectoryWriter::reopen(out, resumed.state.step, wopt)
                                      : TrajectoryWriter(out, meta, initial, wopt);
   // A checkpoint left next to a trajectory just replaced (or removed) belongs to another run: resuming

@@ -176,6 +176,44 @@ const char* dam_json = R"({"physics": {"l0": 0.05, "dt": 0.002},
   "container": {"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.625]},
   "fluid": [{"min": [0.025, 0.025, 0.025], "max": [0.825, 0.225, 0.425]}]})";
 
+// How far a distributed run's particles are from the single-rank solver's, matched by id, after
+// `steps` steps of both (measured on rank 0; `root` false elsewhere).
+struct Gap {
+  bool root = false;
+  double x = 0, u = 0, moved = 0;  // largest |Δx| (m), |Δu| (m/s); largest travel from the start (m)
+};
+
+template <class Single, class Multi>
+Gap run_both(const Communicator& comm, Single& single, Multi& multi, const HostParticles& initial, int steps) {
+  for (int k = 0; k < steps; ++k) {
+    single.step();
+    multi.step();
+  }
+  const std::vector<Particle> all = multi.gather_fluid();  // on rank 0
+  EXPECT_EQ(multi.last_stats().fluid, initial.counts().fluid);
+  Gap g;
+  if (comm.rank() != 0) {
+    EXPECT_TRUE(all.empty());
+    return g;
+  }
+  g.root = true;
+  const HostParticles h = single.particles().to_host();
+  std::vector<std::uint32_t> ids(h.size());
+  single.particles().id.copy_to_host(ids.data());
+  EXPECT_EQ(all.size(), h.counts().fluid);
+  std::vector<std::size_t> row(initial.size(), 0);
+  for (std::size_t i = h.counts().boundary(); i < h.size(); ++i) row[ids[i]] = i;
+  for (std::size_t k = 0; k < all.size(); ++k) {
+    EXPECT_EQ(all[k].id, initial.counts().boundary() + k);  // each fluid id once
+    if (all[k].id >= initial.size()) continue;
+    const std::size_t i = row[all[k].id];
+    g.x = std::max(g.x, static_cast<double>(norm(all[k].x - h.position[i])));
+    g.u = std::max(g.u, static_cast<double>(norm(all[k].u - h.velocity[i])));
+    g.moved = std::max(g.moved, static_cast<double>(norm(all[k].x - initial.position[all[k].id])));
+  }
+  return g;
+}
+
 // The distributed solver equals MpsSolver: every particle once, at the same place to within the
 // rounding of sums taken in another order (neighbour lists, the CG's dot products).
 TEST(DistributedMps, EqualsTheSingleRankSolver) {
@@ -185,38 +223,14 @@ TEST(DistributedMps, EqualsTheSingleRankSolver) {
   Context ctx(Backend::cpu);
   MpsSolver single(ctx, scene, initial);
   DistributedMpsSolver multi(comm, scene, 0, 25);  // rebalanced twice on the way
-  const int steps = 60;
-  for (int k = 0; k < steps; ++k) {
-    single.step();
-    multi.step();
-  }
-  const std::vector<Particle> all = multi.gather_fluid();  // on rank 0
-  EXPECT_EQ(multi.last_stats().fluid, initial.counts().fluid);
-  if (comm.rank() != 0) {
-    EXPECT_TRUE(all.empty());
-    return;
-  }
-  const HostParticles h = single.particles().to_host();
-  std::vector<std::uint32_t> ids(h.size());
-  single.particles().id.copy_to_host(ids.data());
-  ASSERT_EQ(all.size(), h.counts().fluid);
-  std::vector<std::size_t> row(initial.size(), 0);
-  for (std::size_t i = h.counts().boundary(); i < h.size(); ++i) row[ids[i]] = i;
-  double worst_x = 0, worst_u = 0, moved = 0;
-  for (std::size_t k = 0; k < all.size(); ++k) {
-    ASSERT_EQ(all[k].id, initial.counts().boundary() + k);  // each fluid id once
-    const std::size_t i = row[all[k].id];
-    worst_x = std::max(worst_x, static_cast<double>(norm(all[k].x - h.position[i])));
-    worst_u = std::max(worst_u, static_cast<double>(norm(all[k].u - h.velocity[i])));
-    moved = std::max(moved, static_cast<double>(norm(all[k].x - initial.position[all[k].id])));
-  }
-  EXPECT_LT(worst_x, 1e-5) << comm.size() << " ranks";  // 1 rank: 7e-8 m, 2: 4e-7 m, 4: 7e-7 m
-  EXPECT_LT(worst_u, 1e-3) << comm.size() << " ranks";
-  EXPECT_GT(moved, 0.05);  // the column did collapse
+  const Gap g = run_both(comm, single, multi, initial, 60);
   EXPECT_GT(multi.last_stats().cg_iterations, 0);
   EXPECT_TRUE(multi.last_stats().cg_converged);
-  std::printf("distributed MPS on %d ranks after %d steps: max |dx| %.3g m, max |du| %.3g m/s\n", comm.size(), steps,
-                worst_x, worst_u);
+  if (!g.root) return;
+  EXPECT_LT(g.x, 1e-5) << comm.size() << " ranks";  // 1 rank: 7e-8 m, 2: 4e-7 m, 4: 7e-7 m
+  EXPECT_LT(g.u, 1e-3) << comm.size() << " ranks";
+  EXPECT_GT(g.moved, 0.05);  // the column did collapse
+  std::printf("distributed MPS on %d ranks after 60 steps: max |dx| %.3g m, max |du| %.3g m/s\n", comm.size(), g.x, g.u);
 }
 
 // The distributed FGN run equals FgnSolver's with the shipped model, particle by particle.
@@ -230,32 +244,11 @@ TEST(DistributedFgn, EqualsTheSingleRankSolver) {
   Context ctx(Backend::cpu);
   FgnSolver single(ctx, scene, initial, model, path);
   DistributedFgnSolver multi(comm, scene, model, path, Backend::cpu, 0, 25);
-  const int steps = 40;
-  for (int k = 0; k < steps; ++k) {
-    single.step();
-    multi.step();
-  }
-  const std::vector<Particle> all = multi.gather_fluid();
-  EXPECT_EQ(multi.last_stats().fluid, initial.counts().fluid);
-  if (comm.rank() != 0) {
-    EXPECT_TRUE(all.empty());
-    return;
-  }
-  const HostParticles h = single.particles().to_host();
-  std::vector<std::uint32_t> ids(h.size());
-  single.particles().id.copy_to_host(ids.data());
-  ASSERT_EQ(all.size(), h.counts().fluid);
-  std::vector<std::size_t> row(initial.size(), 0);
-  for (std::size_t i = h.counts().boundary(); i < h.size(); ++i) row[ids[i]] = i;
-  double worst_x = 0, moved = 0;
-  for (std::size_t k = 0; k < all.size(); ++k) {
-    ASSERT_EQ(all[k].id, initial.counts().boundary() + k);
-    worst_x = std::max(worst_x, static_cast<double>(norm(all[k].x - h.position[row[all[k].id]])));
-    moved = std::max(moved, static_cast<double>(norm(all[k].x - initial.position[all[k].id])));
-  }
-  EXPECT_LT(worst_x, 1e-5) << comm.size() << " ranks";
-  EXPECT_GT(moved, 0.02);
-  std::printf("distributed FGN on %d ranks after %d steps: max |dx| %.3g m\n", comm.size(), steps, worst_x);
+  const Gap g = run_both(comm, single, multi, initial, 40);
+  if (!g.root) return;
+  EXPECT_LT(g.x, 1e-5) << comm.size() << " ranks";
+  EXPECT_GT(g.moved, 0.02);
+  std::printf("distributed FGN on %d ranks after 40 steps: max |dx| %.3g m\n", comm.size(), g.x);
 }
 
 // Each rank's step on the GPU (ranks sharing one card): the same run as the CPU's.
