@@ -109,7 +109,8 @@ if has model; then
   # The shipped model: labels, the three nets (scripts/train-default-model.sh), then its scores
   # (scripts/eval-model.sh) and the FGN benchmark with it. $OUT receives the model, its training log
   # and the evaluation tables and plots.
-  step train_model 900 "$work/model.log" env FGN="$fgn" FGN_BACKEND=cuda scripts/train-default-model.sh \
+  # With the pressure-equation residual in the pressure net's loss (bench/RESULTS.md, the ablation).
+  step train_model 900 "$work/model.log" env FGN="$fgn" FGN_BACKEND=cuda RESIDUAL_WEIGHT=1 scripts/train-default-model.sh \
     "$work/model-work" "$work/fgn_default.h5"
   grep -E "epoch|wrote" "$work/model.log" | tail -12 | tee -a "$summary"
   cp "$work/fgn_default.h5" "$work/fgn_default_training.csv" "$out/" 2>/dev/null

@@ -6,7 +6,8 @@
 #   scripts/train-default-model.sh [WORK_DIR] [MODEL]      (defaults: train-work, models/fgn_default.h5)
 #   environment: FGN (the fgn binary, default build/fgn), FGN_BACKEND (auto), EPOCHS (4),
 #                FRAMES (training frames per epoch and net, 6000), STEPS (1000), EVERY (2),
-#                PHYSICS_STEPS (300), PHYSICS_EVERY (3)
+#                PHYSICS_STEPS (300), PHYSICS_EVERY (3), RESIDUAL_WEIGHT (the pressure net's
+#                pressure-equation residual in its loss, 0: MSE only, as the shipped model)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 fgn=${FGN:-build/fgn}
@@ -19,6 +20,7 @@ steps=${STEPS:-1000}
 physics_steps=${PHYSICS_STEPS:-300}
 every=${EVERY:-2}
 physics_every=${PHYSICS_EVERY:-3}
+residual_weight=${RESIDUAL_WEIGHT:-0}
 mkdir -p "$work" "$(dirname "$model")"
 log="${model%.h5}_training.csv"
 
@@ -35,6 +37,7 @@ common=(--epochs "$epochs" --max-frames "$frames" --lr 1e-3 --lr-step 2 --lr-gam
 "$fgn" train --net collision --data "$work/train.h5" --base "$work/model_a.h5" "${common[@]}" \
   --out "$work/model_ac.h5" --overwrite --log "$work/log_collision.csv"
 "$fgn" train --net pressure --data "$work/train.h5" --base "$work/model_ac.h5" "${common[@]}" \
+  --residual-weight "$residual_weight" \
   --out "$work/model_acp.h5" --overwrite --log "$work/log_pressure.csv"
 {
   head -1 "$work/log_advection.csv"
