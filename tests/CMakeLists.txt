@@ -71,11 +71,11 @@ else()
                      $<TARGET_FILE:fgn_mpi_tests> ${MPIEXEC_POSTFLAGS})
     # OpenMPI refuses to start as root (CI containers) without these.
     set_tests_properties(Mpi.On${ranks}Ranks PROPERTIES TIMEOUT 300
-      ENVIRONMENT "FGN_EXPECT_RANKS=${ranks};OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_mpi_yield_when_idle=1")
+      ENVIRONMENT "FGN_EXPECT_RANKS=${ranks};OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_mpi_yield_when_idle=1;OMPI_MCA_btl_vader_single_copy_mechanism=none")
   endforeach()
   add_test(NAME Mpi.SimulateOn2Ranks
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli/mpi_simulate.sh $<TARGET_FILE:fgn>
                    $<TARGET_FILE:fgn_test_trajectory_compare> ${MPIEXEC_EXECUTABLE} ${CMAKE_BINARY_DIR}/cli_mpi_simulate)
   set_tests_properties(Mpi.SimulateOn2Ranks PROPERTIES TIMEOUT 600
-    ENVIRONMENT "OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_mpi_yield_when_idle=1")
+    ENVIRONMENT "OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_mpi_yield_when_idle=1;OMPI_MCA_btl_vader_single_copy_mechanism=none")
 endif()
