@@ -1,5 +1,5 @@
 // The FGN step over MPI ranks (include/fgn/distributed_fgn.hpp): FgnSolver's step on each rank's
-// share with a deep ghost layer.
+// share with a deep ghost layer, the solver kept from step to step (FgnSolver::reset_particles).
 #include "fgn/distributed_fgn.hpp"
 
 #include <algorithm>
@@ -30,6 +30,7 @@ struct DistributedFgnSolver::Impl {
   int rebalance_every;
   std::unique_ptr<RankShare> share;
   Context ctx;
+  std::unique_ptr<FgnSolver> solver;  // the single-rank step on this rank's share, kept between steps
   std::int64_t steps = 0;
   std::uint64_t removed = 0;
   DistributedFgnStats stats;
@@ -75,9 +76,15 @@ struct DistributedFgnSolver::Impl {
     std::vector<dist::Particle> next = owned;
     std::string failure;
     try {
-      FgnSolver f(ctx, scene, local, model, model_path, &lattice);
-      f.step();
-      const ParticleSet& ps = f.particles();
+      // As a fresh solver each step (step count 0: reordered by cell, nothing removed: the removal
+      // is this class's own), without building one.
+      if (solver) {
+        solver->reset_particles(local, 0);
+      } else {
+        solver = std::make_unique<FgnSolver>(ctx, scene, local, model, model_path, &lattice);
+      }
+      solver->step();
+      const ParticleSet& ps = solver->particles();
       const HostParticles h = ps.to_host();
       std::vector<std::uint32_t> id(h.size());
       std::vector<float> p(h.size()), n(h.size());

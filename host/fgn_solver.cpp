@@ -269,6 +269,17 @@ SolverState FgnSolver::state() const {
 FgnSolver::~FgnSolver() = default;
 
 void FgnSolver::step() { impl_->step(); }
+void FgnSolver::reset_particles(const HostParticles& particles, std::int64_t steps_taken) {
+  Impl& m = *impl_;
+  FGN_EXPECTS(!m.moving.active() && m.scene.emitters.empty() && m.scene.sinks.empty(),
+              "FgnSolver::reset_particles: not for scenes with moving boundaries, emitters or sinks");
+  m.ps = ParticleSet(particles, m.ctx.space());  // the bookkeeping refers to this object
+  m.steps = steps_taken;
+  m.stats.step = steps_taken;
+  m.stats.fluid = m.ps.fluid_count();
+  m.place_boundary(m.steps);
+  m.ctx.synchronize();
+}
 const ParticleSet& FgnSolver::particles() const { return impl_->ps; }
 std::int64_t FgnSolver::steps_taken() const { return impl_->steps; }
 double FgnSolver::time() const { return static_cast<double>(impl_->steps) * impl_->scene.physics.dt; }

@@ -151,6 +151,33 @@ std::vector<Vec3> rollout(Backend backend, const nn::FgnModel& model, int steps,
   return by_id;
 }
 
+// A solver given other particles (reset_particles) steps exactly as a new solver built on them.
+TEST(FgnSolver, ResetParticlesStepsAsANewSolver) {
+  const nn::FgnModel m = test::untrained_model(0.05f, 11);
+  const Scene scene = parse_scene(small_scene, "small scene");
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cpu);
+  FgnSolver first(ctx, scene, initial, m, "test model");
+  for (int k = 0; k < 5; ++k) first.step();
+  // Other particles: the state after 5 steps less a few fluid particles.
+  HostParticles moved = first.particles().to_host();
+  for (int k = 0; k < 3; ++k) {
+    moved.position.pop_back();
+    moved.velocity.pop_back();
+    moved.kind.pop_back();
+  }
+  FgnSolver fresh(ctx, scene, moved, m, "test model", &first.lattice());
+  first.reset_particles(moved, 0);
+  EXPECT_EQ(first.steps_taken(), 0);
+  for (int k = 0; k < 3; ++k) {
+    fresh.step();
+    first.step();
+  }
+  const HostParticles a = fresh.particles().to_host(), b = first.particles().to_host();
+  EXPECT_EQ(a.position, b.position);
+  EXPECT_EQ(a.velocity, b.velocity);
+}
+
 TEST(FgnSolver, RolloutFallsUnderGravityOnTheCpu) {
   const nn::FgnModel m = test::untrained_model(0.05f, 11);
   const Scene scene = parse_scene(small_scene, "small scene");

@@ -59,6 +59,11 @@ class FgnSolver {
 
   // One step; SimulationError (state put back) on NaN or a particle faster than solver.max_speed.
   void step();
+  // The solver as if built again on `particles` (dummy, wall, fluid order; ids become their indices)
+  // after `steps_taken` steps, keeping its lattice constants, domain, networks and buffers: a
+  // distributed run's next share without building the solver again (the next step then equals a
+  // new solver's bit for bit). Not for scenes with moving boundaries or emitters.
+  void reset_particles(const HostParticles& particles, std::int64_t steps_taken);
 
   const ParticleSet& particles() const;
   std::int64_t steps_taken() const;
