@@ -12,8 +12,6 @@
 namespace fgn::dist {
 namespace {
 
-float coordinate(Vec3 x, int axis) { return axis == 0 ? x.x : axis == 1 ? x.y : x.z; }
-
 void append(std::vector<std::uint8_t>& bytes, const Particle& p) {
   const std::size_t at = bytes.size();
   bytes.resize(at + sizeof(Particle));
@@ -32,7 +30,7 @@ void unpack(const std::vector<std::uint8_t>& bytes, std::vector<Particle>& out) 
 }  // namespace
 
 int SlabDecomposition::owner(Vec3 x) const {
-  const float c = coordinate(x, axis);
+  const float c = axis_coordinate(x, axis);
   // The last cut ≤ c among cuts[1 .. ranks−1] (NaN goes to rank 0).
   const auto it = std::upper_bound(cuts.begin() + 1, cuts.end() - 1, c);
   return static_cast<int>(it - (cuts.begin() + 1));
@@ -48,7 +46,7 @@ SlabDecomposition SlabDecomposition::balanced(const Communicator& comm, Span<con
   s.cuts[0] = -inf;
   double lo = inf, hi = -inf;
   for (const Vec3& x : local) {
-    const double c = coordinate(x, axis);
+    const double c = axis_coordinate(x, axis);
     if (!std::isfinite(c)) continue;
     lo = std::min(lo, c);
     hi = std::max(hi, c);
@@ -65,7 +63,7 @@ SlabDecomposition SlabDecomposition::balanced(const Communicator& comm, Span<con
     return std::min(bins - 1, static_cast<std::size_t>(std::max(0.0, (c - lo) / width * static_cast<double>(bins))));
   };
   for (const Vec3& x : local) {
-    const double c = coordinate(x, axis);
+    const double c = axis_coordinate(x, axis);
     if (std::isfinite(c)) ++count[bin_of(c)];
   }
   count = comm.sum(count);
@@ -109,7 +107,7 @@ std::vector<Particle> gather_ghosts(const Communicator& comm, const SlabDecompos
   FGN_EXPECTS(width >= 0.f, "distributed: ghost width must not be negative, got ", width);
   std::vector<std::vector<std::uint8_t>> send(static_cast<std::size_t>(comm.size()));
   for (const Particle& p : owned) {
-    const float c = coordinate(p.x, slabs.axis);
+    const float c = axis_coordinate(p.x, slabs.axis);
     // Every other rank whose slab lies within `width`: [lo − width, hi + width) holds c.
     for (int r = 0; r < comm.size(); ++r) {
       if (r == comm.rank()) continue;

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "fgn/context.hpp"
+#include "fgn/detail/particle_ops.hpp"
 #include "fgn/error.hpp"
 #include "fgn/fgn_solver.hpp"
 #include "distributed_share.hpp"
@@ -102,14 +103,9 @@ struct DistributedFgnSolver::Impl {
     } catch (const SimulationError& e) {
       failure = e.what();
     }
-    float speed = 0.f;
-    bool finite = true;
-    for (const dist::Particle& q : next) {
-      finite = finite && std::isfinite(q.x.x) && std::isfinite(q.x.y) && std::isfinite(q.x.z) && std::isfinite(q.u.x) &&
-               std::isfinite(q.u.y) && std::isfinite(q.u.z);
-      speed = std::max(speed, norm(q.u));
-    }
-    const double max_speed = comm.max(finite && failure.empty() ? static_cast<double>(speed) : INFINITY);
+    float speed = 0.f;  // +inf for a non-finite state (detail::HealthOp)
+    for (const dist::Particle& q : next) speed = std::max(speed, detail::HealthOp{&q.x, &q.u, 0}(0));
+    const double max_speed = comm.max(failure.empty() ? static_cast<double>(speed) : INFINITY);
     if (!(max_speed <= static_cast<double>(scene.solver.max_speed)))
       throw SimulationError(detail::concat("distributed FGN step ", steps + 1, ": ",
                                            failure.empty() ? "a particle went faster than solver.max_speed or non-finite"

@@ -6,10 +6,6 @@
 #include "fgn/error.hpp"
 
 namespace fgn {
-namespace {
-float along(Vec3 x, int axis) { return axis == 0 ? x.x : axis == 1 ? x.y : x.z; }
-}  // namespace
-
 RankShare::RankShare(const dist::Communicator& c, const HostParticles& initial, int ax, float width)
     : comm(c), axis(ax), ghost_width(width) {
   const std::size_t nb = initial.counts().boundary();
@@ -74,7 +70,7 @@ void RankShare::rebalance() {
   boundary_local.clear();
   nd_local = 0;
   for (std::size_t i = 0; i < boundary_all.size(); ++i) {  // dummy then wall, as boundary_all
-    const float a = along(boundary_all.position[i], axis);
+    const float a = dist::axis_coordinate(boundary_all.position[i], axis);
     if (a < lo || a >= hi) continue;
     boundary_local.push_back(static_cast<std::uint32_t>(i));
     if (boundary_all.kind[i] == ParticleKind::dummy) ++nd_local;

@@ -69,10 +69,16 @@ struct Observer {
 
   bool tracks_over_top() const { return scene.container.present && scene.container.open_top; }
 
-  // A point in the container's own frame (where the scene builds it): a moving container's fluid is
-  // judged against the walls where they are.
-  Vec3 in_container_frame(Vec3 x, double time) const {
-    return scene.container.motion.moves() ? motion_pose(scene.container.motion, time).to_body(x) : x;
+  // Points in the container's own frame (where the scene builds it) at one time: a moving
+  // container's fluid is judged against the walls where they are.
+  struct ContainerFrame {
+    bool moves;
+    RigidPose pose;
+    Vec3 operator()(Vec3 x) const { return moves ? pose.to_body(x) : x; }
+  };
+  ContainerFrame container_frame(double time) const {
+    const Motion& m = scene.container.motion;
+    return {m.moves(), m.moves() ? motion_pose(m, time) : RigidPose{}};
   }
 
   // After every step: the fluid particles now above the walls' top.
@@ -86,8 +92,9 @@ struct Observer {
       detail::copy_bytes(id.data(), MemorySpace::host, ps.id.data() + first, ps.space(), n * sizeof(std::uint32_t));
     }
     const float top = scene.container.interior.max.z + 0.5f * scene.physics.l0;
+    const ContainerFrame frame = container_frame(time);
     for (std::size_t i = 0; i < n; ++i)
-      if (in_container_frame(x[i], time).z > top) over_top.insert(id[i]);
+      if (frame(x[i]).z > top) over_top.insert(id[i]);
   }
 
   StressCheck check(const ParticleSet& ps, std::int64_t step, double time, std::size_t removed,
@@ -111,8 +118,9 @@ struct Observer {
         ps.id.copy_to_host(id.data());
       }
       // Outside the walls: over the top when the particle was seen above them, else through them.
+      const ContainerFrame frame = container_frame(time);
       for (std::size_t i = 0; i < x.size(); ++i) {
-        if (!outside_container(scene, in_container_frame(x[i], time))) continue;
+        if (!outside_container(scene, frame(x[i]))) continue;
         if (!id.empty() && over_top.count(id[first + i])) {
           ++c.over_top;
         } else {

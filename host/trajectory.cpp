@@ -787,9 +787,13 @@ bool TrajectoryReader::moving_boundary() const { return impl_->boundary_frame_po
 
 HostParticles TrajectoryReader::boundary_at(std::size_t k) const {
   HostParticles b = boundary();
-  if (!moving_boundary()) return b;
-  const TrajectoryFrame f = read_frame(k);
-  b.position = f.boundary_position;
+  const Impl& m = *impl_;
+  if (!moving_boundary() || m.boundary_count == 0) return b;
+  FGN_EXPECTS(k < m.frames.size(), m.path, ": frame ", k, " out of range (the file has ", m.frames.size(), " frames)");
+  // This frame's boundary rows alone, not its fluid.
+  const std::uint64_t nb = m.boundary_count;
+  h5::require_rows_stored(m.boundary_frame_position, k * nb, nb, m.file_size());
+  h5::read_rows<float>(m.boundary_frame_position, k * nb, nb, floats(b.position));
   return b;
 }
 

@@ -85,8 +85,13 @@ int run_rollout(const RolloutOptions& o) {
     const double c = chamfer_distance(Span<const Vec3>(fr.position.data(), fr.size()),
                                       Span<const Vec3>(fg.position.data(), fg.size()));
     // A moving boundary where the scene's motion has it at the frame's time, at its velocity.
-    const HostParticles& br = moving ? boundary_at_time(scene, bodies, fr.time) : boundary;
-    const HostParticles& bg = moving ? boundary_at_time(scene, bodies, fg.time) : boundary;
+    HostParticles moved_r, moved_g;
+    if (moving) {
+      moved_r = boundary_at_time(scene, bodies, fr.time);
+      moved_g = boundary_at_time(scene, bodies, fg.time);
+    }
+    const HostParticles& br = moving ? moved_r : boundary;
+    const HostParticles& bg = moving ? moved_g : boundary;
     const FieldMetrics mr = field_metrics(scene, lattice, br, Span<const Vec3>(fr.position.data(), fr.size()),
                                           Span<const Vec3>(fr.velocity.data(), fr.size()));
     const FieldMetrics mg = field_metrics(scene, lattice, bg, Span<const Vec3>(fg.position.data(), fg.size()),

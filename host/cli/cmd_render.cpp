@@ -142,7 +142,13 @@ void run_render(const RenderCommand& c) {
     std::snprintf(title, sizeof title, "%s (%s)  t = %.3f s  %zu fluid", run.metadata().scene.c_str(),
                   run.metadata().solver.c_str(), f.time, f.size());
     o.title = title;
-    const Image img = render_particles(f.position, values, run.moving_boundary() ? run.boundary_at(k) : boundary, l0, o);
+    // A moving boundary where this frame (already read) has it.
+    HostParticles moved;
+    if (!f.boundary_position.empty()) {
+      moved = boundary;
+      moved.position = f.boundary_position;
+    }
+    const Image img = render_particles(f.position, values, f.boundary_position.empty() ? boundary : moved, l0, o);
     char name[64];
     std::snprintf(name, sizeof name, "_%05zu.png", k);
     const std::string path = c.out_dir + "/" + prefix + name;

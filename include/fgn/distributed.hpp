@@ -53,6 +53,9 @@ class Environment {
   Environment& operator=(const Environment&) = delete;
 };
 
+// The coordinate of x along axis 0, 1 or 2 (x, y, z): where a slab along that axis holds it.
+inline float axis_coordinate(Vec3 x, int axis) { return axis == 0 ? x.x : axis == 1 ? x.y : x.z; }
+
 // One particle as it travels between ranks.
 struct Particle {
   Vec3 x, u;
