@@ -17,6 +17,16 @@
 #include "fgn/neighbor_search.hpp"
 #include "distributed_share.hpp"
 
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ViscosityOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::AdvectOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::CollisionOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyCollisionOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::DensityDivergenceOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::InitialGuessOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ScatterPressureOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::PressureGradientOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyPressureOp)
+
 namespace fgn {
 namespace {
 
