@@ -10,6 +10,7 @@
 #include "fgn/error.hpp"
 #include "fgn/fgn_solver.hpp"
 #include "distributed_share.hpp"
+#include "fluid_bookkeeping.hpp"
 
 namespace fgn {
 
@@ -25,6 +26,9 @@ float distributed_fgn_ghost_width_l0(const nn::FgnModel& model, float re_n_l0) {
 struct DistributedFgnSolver::Impl {
   dist::Communicator comm;
   Scene scene;
+  // The scene of each rank's local step: no sinks and no speed limit there (this class drains,
+  // checks and guards its own particles over every rank).
+  Scene local_scene;
   nn::FgnModel model;
   std::string model_path;
   LatticeConstants lattice;
@@ -33,13 +37,14 @@ struct DistributedFgnSolver::Impl {
   Context ctx;
   std::unique_ptr<FgnSolver> solver;  // the single-rank step on this rank's share, kept between steps
   std::int64_t steps = 0;
-  std::uint64_t removed = 0;
+  std::uint64_t removed = 0, drained = 0;
+  bool guard = false;
   DistributedFgnStats stats;
 
   Impl(const dist::Communicator& cm, const Scene& s, const nn::FgnModel& m, const std::string& path, Backend backend,
        int axis, int every, const SolverState* saved)
       : comm(cm), scene(s), model(m), model_path(path), rebalance_every(every), ctx(backend) {
-    FGN_EXPECTS(s.emitters.empty() && s.sinks.empty(), s.name, ": the distributed FGN solver has no emitters or sinks yet");
+    FGN_EXPECTS(s.emitters.empty(), s.name, ": the distributed FGN solver has no emitters yet");
     FGN_EXPECTS(!has_moving_boundaries(s), s.name, ": the distributed FGN solver has no moving boundaries yet");
     nn::check_model_for_scene(model, model_path, scene);
     const float width = distributed_fgn_ghost_width_l0(model, s.solver.mps.re_number_density) * s.physics.l0;
@@ -56,13 +61,20 @@ struct DistributedFgnSolver::Impl {
       if (!scene.domain) scene.domain = scene_domain(s, initial);
       share = std::make_unique<RankShare>(comm, initial, axis, width);
     }
+    local_scene = scene;
+    local_scene.sinks.clear();
+    local_scene.solver.max_speed = INFINITY;
     stats.step = steps;
     stats.removed = removed;
     stats.fluid = comm.sum(static_cast<std::uint64_t>(share->owned.size()));
   }
 
   void step() {
-    if (steps > 0 && steps % 10 == 0) removed += share->remove_outside(*scene.domain);
+    if (steps > 0 && steps % FluidBookkeeping::removal_every == 0) {
+      const RankShare::Removed r = share->remove_outside(*scene.domain, scene.sinks);
+      removed += r.total;
+      drained += r.drained;
+    }
     if (rebalance_every > 0 && steps > 0 && steps % rebalance_every == 0) share->rebalance();
     std::vector<dist::Particle>& owned = share->owned;
     const std::vector<dist::Particle> ghosts = dist::gather_ghosts(comm, share->slabs, owned, share->ghost_width);
@@ -82,7 +94,7 @@ struct DistributedFgnSolver::Impl {
       if (solver) {
         solver->reset_particles(local, 0);
       } else {
-        solver = std::make_unique<FgnSolver>(ctx, scene, local, model, model_path, &lattice);
+        solver = std::make_unique<FgnSolver>(ctx, local_scene, local, model, model_path, &lattice);
       }
       solver->step();
       const ParticleSet& ps = solver->particles();
@@ -103,13 +115,14 @@ struct DistributedFgnSolver::Impl {
     } catch (const SimulationError& e) {
       failure = e.what();
     }
-    float speed = 0.f;  // +inf for a non-finite state (detail::HealthOp)
-    for (const dist::Particle& q : next) speed = std::max(speed, detail::HealthOp{&q.x, &q.u, 0}(0));
-    const double max_speed = comm.max(failure.empty() ? static_cast<double>(speed) : INFINITY);
-    if (!(max_speed <= static_cast<double>(scene.solver.max_speed)))
+    const StepHealth health = step_health(comm, next, scene.solver.max_speed, guard, !failure.empty());
+    const double max_speed = health.max_speed;
+    if (!health.ok)
       throw SimulationError(detail::concat("distributed FGN step ", steps + 1, ": ",
-                                           failure.empty() ? "a particle went faster than solver.max_speed or non-finite"
-                                                           : failure),
+                                           !failure.empty()           ? failure
+                                           : std::isfinite(max_speed) ? detail::concat("a particle reached ", max_speed,
+                                                                                       " m/s, above solver.max_speed")
+                                                                      : std::string("a non-finite state")),
                             steps + 1);
     owned = std::move(next);
     dist::migrate(comm, share->slabs, owned);
@@ -118,6 +131,8 @@ struct DistributedFgnSolver::Impl {
     stats.max_speed = static_cast<float>(max_speed);
     stats.fluid = comm.sum(static_cast<std::uint64_t>(owned.size()));
     stats.removed = removed;
+    stats.drained = drained;
+    stats.clamped = health.clamped;
   }
 };
 
@@ -134,6 +149,7 @@ SolverState DistributedFgnSolver::state() const {
 }
 DistributedFgnSolver::~DistributedFgnSolver() = default;
 void DistributedFgnSolver::step() { impl_->step(); }
+void DistributedFgnSolver::set_guard(bool on) { impl_->guard = on; }
 std::int64_t DistributedFgnSolver::steps_taken() const { return impl_->steps; }
 double DistributedFgnSolver::time() const { return static_cast<double>(impl_->steps) * impl_->scene.physics.dt; }
 const DistributedFgnStats& DistributedFgnSolver::last_stats() const { return impl_->stats; }

@@ -16,6 +16,7 @@
 #include "fgn/error.hpp"
 #include "fgn/neighbor_search.hpp"
 #include "distributed_share.hpp"
+#include "fluid_bookkeeping.hpp"
 
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ViscosityOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::AdvectOp)
@@ -78,12 +79,13 @@ struct DistributedMpsSolver::Impl {
   std::vector<std::uint8_t> unknown;
   std::vector<double> diag, rhs, solution;
   std::int64_t steps = 0;
-  std::uint64_t removed = 0;
+  std::uint64_t removed = 0, drained = 0;
+  bool guard = false;
   DistributedMpsStats stats;
 
   Impl(const dist::Communicator& cm, const Scene& s, int axis, int every, const SolverState* saved)
       : comm(cm), scene(s), settings(s.solver.mps), rebalance_every(every) {
-    FGN_EXPECTS(s.emitters.empty() && s.sinks.empty(), s.name, ": the distributed MPS solver has no emitters or sinks yet");
+    FGN_EXPECTS(s.emitters.empty(), s.name, ": the distributed MPS solver has no emitters yet");
     FGN_EXPECTS(!has_moving_boundaries(s), s.name, ": the distributed MPS solver has no moving boundaries yet");
     const float width = distributed_ghost_width_l0 * s.physics.l0;
     if (saved) {
@@ -228,7 +230,11 @@ struct DistributedMpsSolver::Impl {
   }
 
   void step() {
-    if (steps > 0 && steps % 10 == 0) removed += share->remove_outside(domain);  // FluidBookkeeping's schedule
+    if (steps > 0 && steps % FluidBookkeeping::removal_every == 0) {
+      const RankShare::Removed r = share->remove_outside(domain, scene.sinks);
+      removed += r.total;
+      drained += r.drained;
+    }
     if (rebalance_every > 0 && steps > 0 && steps % rebalance_every == 0) {
       share->rebalance();
       bin_boundary();
@@ -330,23 +336,21 @@ struct DistributedMpsSolver::Impl {
                          detail::mps::PressureGradientOp{c, x.data(), p.data(), star, nb, fluid_row0, accel.data()});
     detail::parallel_for(ctx, nf_own, detail::mps::ApplyPressureOp{c.dt, x.data(), u.data(), accel.data(), nb});
 
-    // Health over every rank: a bad step is undone on all of them.
-    float speed = 0.f;
-    for (std::uint32_t k = 0; k < nf_own; ++k)
-      speed = std::max(speed, detail::HealthOp{x.data(), u.data(), nb}(k));
-    const double max_speed = comm.max(static_cast<double>(speed));
-    if (!(max_speed <= static_cast<double>(scene.solver.max_speed))) {
-      owned = before;
-      throw SimulationError(detail::concat("distributed MPS step ", steps + 1, ": ",
-                                           std::isfinite(max_speed) ? "a particle reached " : "a non-finite state (",
-                                           max_speed, std::isfinite(max_speed) ? " m/s, above solver.max_speed" : ")"),
-                            steps + 1);
-    }
     for (std::uint32_t k = 0; k < nf_own; ++k) {
       owned[k].x = x[nb + k];
       owned[k].u = u[nb + k];
       owned[k].pressure = p[nb + k];
       owned[k].number_density = nden[nb + k];
+    }
+    // Health over every rank: a bad step is undone on all of them.
+    const StepHealth health = step_health(comm, owned, scene.solver.max_speed, guard, false);
+    const double max_speed = health.max_speed;
+    if (!health.ok) {
+      owned = before;
+      throw SimulationError(detail::concat("distributed MPS step ", steps + 1, ": ",
+                                           std::isfinite(max_speed) ? "a particle reached " : "a non-finite state (",
+                                           max_speed, std::isfinite(max_speed) ? " m/s, above solver.max_speed" : ")"),
+                            steps + 1);
     }
     for (std::uint32_t k = 0; k < nb; ++k) boundary_pressure[k] = p[k];
     dist::migrate(comm, share->slabs, owned);
@@ -358,6 +362,8 @@ struct DistributedMpsSolver::Impl {
     stats.max_speed = static_cast<float>(max_speed);
     stats.fluid = comm.sum(static_cast<std::uint64_t>(owned.size()));
     stats.removed = removed;
+    stats.drained = drained;
+    stats.clamped = health.clamped;
   }
 };
 
@@ -372,6 +378,7 @@ SolverState DistributedMpsSolver::state() const {
 }
 DistributedMpsSolver::~DistributedMpsSolver() = default;
 void DistributedMpsSolver::step() { impl_->step(); }
+void DistributedMpsSolver::set_guard(bool on) { impl_->guard = on; }
 std::int64_t DistributedMpsSolver::steps_taken() const { return impl_->steps; }
 double DistributedMpsSolver::time() const { return static_cast<double>(impl_->steps) * impl_->scene.physics.dt; }
 const DistributedMpsStats& DistributedMpsSolver::last_stats() const { return impl_->stats; }

@@ -1,8 +1,10 @@
 #include "distributed_share.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 
+#include "fgn/detail/particle_ops.hpp"
 #include "fgn/error.hpp"
 
 namespace fgn {
@@ -79,17 +81,47 @@ void RankShare::rebalance() {
   for (std::size_t k = 0; k < boundary_local.size(); ++k) boundary_pressure[k] = old_pressure[boundary_local[k]];
 }
 
-std::uint64_t RankShare::remove_outside(const Aabb& domain) {
-  const Vec3 lo = domain.min, hi = domain.max;
-  const std::size_t before = owned.size();
-  owned.erase(std::remove_if(owned.begin(), owned.end(),
-                             [&](const dist::Particle& q) {
-                               const Vec3 v = q.x;
-                               return !(v.x >= lo.x && v.x <= hi.x && v.y >= lo.y && v.y <= hi.y && v.z >= lo.z &&
-                                        v.z <= hi.z);
-                             }),
-              owned.end());
-  return comm.sum(static_cast<std::uint64_t>(before - owned.size()));
+RankShare::Removed RankShare::remove_outside(const Aabb& domain, const std::vector<Sink>& sinks) {
+  FGN_EXPECTS(sinks.size() <= detail::KeepOutsideSinksOp::max_boxes, "at most ", detail::KeepOutsideSinksOp::max_boxes,
+              " sinks");
+  detail::KeepOutsideSinksOp in_sink{};
+  in_sink.boxes = static_cast<int>(sinks.size());
+  for (std::size_t b = 0; b < sinks.size(); ++b) in_sink.lo[b] = sinks[b].box.min, in_sink.hi[b] = sinks[b].box.max;
+  std::uint64_t drained = 0, outside = 0;
+  std::size_t kept = 0;
+  for (const dist::Particle& q : owned) {
+    std::uint32_t keep_sink = 1, keep_domain = 1;
+    if (!sinks.empty()) {
+      detail::KeepOutsideSinksOp op = in_sink;
+      op.x = &q.x;
+      op.keep = &keep_sink;
+      op(0);
+    }
+    detail::KeepInsideOp{&q.x, 0, domain.min, domain.max, &keep_domain}(0);
+    if (!keep_sink) ++drained;
+    else if (!keep_domain) ++outside;
+    else owned[kept++] = q;
+  }
+  owned.resize(kept);
+  Removed r;
+  r.drained = comm.sum(drained);
+  r.total = r.drained + comm.sum(outside);
+  return r;
+}
+
+StepHealth step_health(const dist::Communicator& comm, std::vector<dist::Particle>& fluid, float limit, bool guard,
+                       bool failed) {
+  float speed = 0.f;  // +inf for a non-finite state
+  for (const dist::Particle& q : fluid) speed = std::max(speed, detail::HealthOp{&q.x, &q.u, 0}(0));
+  StepHealth h;
+  h.max_speed = comm.max(failed ? static_cast<double>(INFINITY) : static_cast<double>(speed));
+  if (h.max_speed <= static_cast<double>(limit)) return h;
+  h.ok = guard && std::isfinite(h.max_speed);
+  if (!h.ok) return h;
+  std::uint64_t clamped = 0;
+  for (dist::Particle& q : fluid) clamped += detail::ClampSpeedOp{&q.u, 0, limit}(0);
+  h.clamped = comm.sum(clamped);
+  return h;
 }
 
 std::vector<dist::Particle> RankShare::gather_all() const {

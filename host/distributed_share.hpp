@@ -27,8 +27,13 @@ class RankShare {
 
   // Slabs on the present distribution, the particles to their owners, this rank's boundary (collective).
   void rebalance();
-  // Removes this rank's fluid outside the closed box; returns how many every rank removed (collective).
-  std::uint64_t remove_outside(const Aabb& domain);
+  // Removes this rank's fluid outside the closed box `domain` or inside one of the sinks (as
+  // FluidBookkeeping does every removal_every steps); returns how many every rank removed, and of
+  // those how many in sinks (collective).
+  struct Removed {
+    std::uint64_t total = 0, drained = 0;
+  };
+  Removed remove_outside(const Aabb& domain, const std::vector<Sink>& sinks);
   // Every rank's fluid particles sorted by id, on rank 0 (empty on the others; collective).
   std::vector<dist::Particle> gather_all() const;
 
@@ -42,5 +47,17 @@ class RankShare {
   std::vector<float> boundary_pressure;       // per local boundary particle
   std::uint32_t nd_local = 0;                 // dummy particles among them
 };
+
+// The health of a distributed step, as FluidBookkeeping::check over every rank's fluid (collective):
+// the largest speed of `fluid` over the ranks (+inf for a non-finite state, or where any rank passes
+// `failed`). In guard mode a finite state faster than `limit` stands, with the particles faster than
+// it slowed to it (detail::ClampSpeedOp); `clamped` counts them over the ranks. `ok`: the step stands.
+struct StepHealth {
+  double max_speed = 0;
+  std::uint64_t clamped = 0;
+  bool ok = true;
+};
+StepHealth step_health(const dist::Communicator& comm, std::vector<dist::Particle>& fluid, float limit, bool guard,
+                       bool failed);
 
 }  // namespace fgn

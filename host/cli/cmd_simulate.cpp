@@ -286,6 +286,7 @@ struct DistributedRun {
   std::function<SolverState()> state;
   // The step log's row after a step (no newline) and the progress line's detail.
   std::function<std::string()> log_row, detail;
+  std::function<std::uint64_t()> clamped;  // guard mode: particles slowed after the last step
   std::string log_header;
 };
 
@@ -303,7 +304,6 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
                     const DistributedFiles& files, const Checkpoint* resumed) {
   FGN_EXPECTS(backend == Backend::cpu || solver == "fgn", "fgn simulate under mpirun (", comm.size(),
               " ranks): the distributed MPS solver runs on the CPU backend so far (--backend cpu)");
-  FGN_EXPECTS(!o.guard, "fgn simulate under mpirun: --guard is not available over several ranks yet");
   const std::string& out = files.out;
   const std::string& log_path = files.log;
   std::unique_ptr<DistributedMpsSolver> mps;
@@ -314,30 +314,36 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     fgn = resumed ? std::make_unique<DistributedFgnSolver>(comm, scene, resumed->state, model, model_path, backend)
                   : std::make_unique<DistributedFgnSolver>(comm, scene, model, model_path, backend);
     DistributedFgnSolver* f = fgn.get();
+    f->set_guard(o.guard);
     run = {[f] { f->step(); }, [f] { return f->steps_taken(); }, [f] { return f->time(); },
            [f] { return f->gather_fluid(); }, [f] { return f->state(); },
            [f] {
              const DistributedFgnStats& st = f->last_stats();
-             return detail::concat(st.step, ",", f->time(), ",", st.max_speed, ",", st.fluid, ",", st.removed);
+             return detail::concat(st.step, ",", f->time(), ",", st.max_speed, ",", st.fluid, ",", st.removed, ",",
+                                   st.drained, ",", st.clamped);
            },
            [f] { return detail::concat("max|u| ", f->last_stats().max_speed, " m/s, fluid ", f->last_stats().fluid); },
-           "step,time_s,max_speed,fluid,removed"};
+           [f] { return f->last_stats().clamped; },
+           "step,time_s,max_speed,fluid,removed,drained,clamped"};
   } else {
     mps = resumed ? std::make_unique<DistributedMpsSolver>(comm, scene, resumed->state)
                   : std::make_unique<DistributedMpsSolver>(comm, scene);
     DistributedMpsSolver* m = mps.get();
+    m->set_guard(o.guard);
     run = {[m] { m->step(); }, [m] { return m->steps_taken(); }, [m] { return m->time(); },
            [m] { return m->gather_fluid(); }, [m] { return m->state(); },
            [m] {
              const DistributedMpsStats& st = m->last_stats();
              return detail::concat(st.step, ",", m->time(), ",", st.cg_iterations, ",", st.cg_converged ? 1 : 0, ",",
-                                   st.cg_relative_residual, ",", st.max_speed, ",", st.fluid, ",", st.removed);
+                                   st.cg_relative_residual, ",", st.max_speed, ",", st.fluid, ",", st.removed, ",",
+                                   st.drained, ",", st.clamped);
            },
            [m] {
              return detail::concat("CG ", m->last_stats().cg_iterations, " it, max|u| ", m->last_stats().max_speed,
                                    " m/s, fluid ", m->last_stats().fluid);
            },
-           "step,time_s,cg_iterations,cg_converged,cg_relative_residual,max_speed,fluid,removed"};
+           [m] { return m->last_stats().clamped; },
+           "step,time_s,cg_iterations,cg_converged,cg_relative_residual,max_speed,fluid,removed,drained,clamped"};
   }
   const HostParticles initial = build_particles(scene);  // the boundary the file stores
   std::unique_ptr<TrajectoryWriter> writer;
@@ -395,12 +401,22 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
   interrupted = 0;
   auto previous = std::signal(SIGINT, on_interrupt);
   Progress progress("step", scene.run.steps, o.quiet || comm.rank() != 0, run.steps_taken());
+  std::uint64_t clamped = 0;
+  std::int64_t clamped_steps = 0;
   int rc = 0;
   try {
     while (run.steps_taken() < scene.run.steps) {
       run.step();
       const std::int64_t step = run.steps_taken();
       if (comm.rank() == 0) std::fprintf(log.get(), "%s\n", run.log_row().c_str());
+      if (const std::uint64_t c = run.clamped(); c > 0) {
+        if (clamped == 0 && comm.rank() == 0)
+          std::fprintf(stderr, "\nfgn simulate: guard: step %lld left %llu particles faster than solver.max_speed = %g m/s;"
+                               " slowed to it (counted in the step log's clamped column)\n",
+                       static_cast<long long>(step), static_cast<unsigned long long>(c), scene.solver.max_speed);
+        clamped += c;
+        ++clamped_steps;
+      }
       // Every rank stops at the same step when any was interrupted.
       const bool stop = comm.max(interrupted ? 1.0 : 0.0) > 0;
       if (step % scene.output.every == 0 || step == scene.run.steps || stop) frame();
@@ -422,10 +438,14 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
   std::signal(SIGINT, previous);
   progress.finish();
   if (rc == 0) save_checkpoint();  // a run with nothing left to do still ends with one
-  if (!o.quiet && comm.rank() == 0 && rc == 0)
+  if (!o.quiet && comm.rank() == 0 && rc == 0) {
     std::fprintf(stderr, "done: %lld steps in %.2f s on %d ranks, %zu frames in %s\n",
                  static_cast<long long>(run.steps_taken()), progress.elapsed_s(), comm.size(), writer->frames_written(),
                  out.c_str());
+    if (o.guard)
+      std::fprintf(stderr, "  guard: %llu particle velocities slowed to %g m/s in %lld steps\n",
+                   static_cast<unsigned long long>(clamped), scene.solver.max_speed, static_cast<long long>(clamped_steps));
+  }
   return rc;
 }
 

@@ -6,7 +6,8 @@
 // particles within that depth (the chain of the graphs, message-passing layers, number density and
 // gradient). One ghost exchange and one migration per step.
 //
-// Not yet: emitters and sinks, moving boundaries, device buffers in the exchanges.
+// Sinks drain and guard mode slows runaway particles as in the single-process run. Not yet:
+// emitters, moving boundaries, device buffers in the exchanges.
 #pragma once
 
 #include <cstdint>
@@ -32,7 +33,9 @@ struct DistributedFgnStats {
   std::int64_t step = 0;
   float max_speed = 0;          // over every rank's fluid
   std::uint64_t fluid = 0;      // every rank's
-  std::uint64_t removed = 0;    // left the domain, every rank's
+  std::uint64_t removed = 0;    // left the domain or drained, every rank's
+  std::uint64_t drained = 0;    // of the removed, those taken out by sinks
+  std::uint64_t clamped = 0;    // guard mode: particles slowed to solver.max_speed after this step
 };
 
 class DistributedFgnSolver {
@@ -50,6 +53,9 @@ class DistributedFgnSolver {
   SolverState state() const;
 
   void step();  // collective; throws SimulationError (every rank) with the state of before the step
+  // Guard mode (as MpsSolver::set_guard): a finite step faster than solver.max_speed stands with the
+  // particles faster than it slowed to it, instead of stopping the run.
+  void set_guard(bool on);
   std::int64_t steps_taken() const;
   double time() const;
   const DistributedFgnStats& last_stats() const;

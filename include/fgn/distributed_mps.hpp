@@ -6,7 +6,8 @@
 // owned rows (ghost entries exchanged before every matrix-vector product, dot products summed over
 // ranks), then corrects and migrates its own particles. With one rank it is MpsSolver's step.
 //
-// Not yet: emitters and sinks, moving boundaries, the CUDA backend, reordering by cell.
+// Sinks drain and guard mode slows runaway particles as in the single-process run. Not yet:
+// emitters, moving boundaries, the CUDA backend, reordering by cell.
 #pragma once
 
 #include <cstdint>
@@ -32,7 +33,9 @@ struct DistributedMpsStats {
   double cg_relative_residual = 0;
   float max_speed = 0;          // over every rank's fluid
   std::uint64_t fluid = 0;      // every rank's
-  std::uint64_t removed = 0;    // left the domain, every rank's
+  std::uint64_t removed = 0;    // left the domain or drained, every rank's
+  std::uint64_t drained = 0;    // of the removed, those taken out by sinks
+  std::uint64_t clamped = 0;    // guard mode: particles slowed to solver.max_speed after this step
 };
 
 class DistributedMpsSolver {
@@ -50,6 +53,9 @@ class DistributedMpsSolver {
   ~DistributedMpsSolver();
 
   void step();  // collective; throws SimulationError (every rank) with the state of before the step
+  // Guard mode (as MpsSolver::set_guard): a finite step faster than solver.max_speed stands with the
+  // particles faster than it slowed to it, instead of stopping the run.
+  void set_guard(bool on);
   std::int64_t steps_taken() const;
   double time() const;
   const DistributedMpsStats& last_stats() const;

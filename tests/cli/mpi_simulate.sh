@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # fgn simulate under mpirun, as a user runs it: 2 ranks give the trajectory of one rank with MPS and
 # with FGN (same frames, the same particles, positions within 10⁻⁵ m), also when stopped at a
-# checkpoint and resumed on 2 ranks or on 1; bad input stops every rank with exit status 2 and
-# the message, without hanging.
+# checkpoint and resumed on 2 ranks or on 1, and with a sink and the guard; bad input stops every
+# rank with exit status 2 and the message, without hanging.
 #   tests/cli/mpi_simulate.sh FGN_BINARY COMPARE_TOOL MPIEXEC WORK_DIR
 set -euo pipefail
 fgn=$1
@@ -37,6 +37,20 @@ mpirun_n 2 "$fgn" simulate dam.json --backend cpu --steps 60 --checkpoint-every 
 "$fgn" simulate dam.json --solver fgn --backend cpu -o one_fgn.h5 --quiet
 mpirun_n 2 "$fgn" simulate dam.json --solver fgn --backend cpu -o two_fgn.h5 --quiet
 "$compare" --by-id 1e-5 two_fgn.h5 one_fgn.h5 || fail "the 2-rank FGN trajectory differs from the 1-rank one"
+# A sink in the front's way and guard mode under a low speed limit: 2 ranks drain and slow the same
+# particles as 1 (the step log's drained and clamped columns).
+sed -e 's/"run": {"steps": 60}/"run": {"steps": 40}, "solver": {"max_speed": 0.8}/' \
+    -e 's/"fluid": \[/"sinks": [{"min": [0.78, 0, 0], "max": [1.4, 0.3, 0.12]}], "fluid": [/' dam.json > sink.json
+for solver in mps fgn; do
+  "$fgn" simulate sink.json --solver $solver --backend cpu -o sink1_$solver.h5 --guard --quiet
+  mpirun_n 2 "$fgn" simulate sink.json --solver $solver --backend cpu -o sink2_$solver.h5 --guard --quiet
+  "$compare" --by-id 1e-4 sink2_$solver.h5 sink1_$solver.h5 || fail "the 2-rank $solver run with a sink and the guard differs"
+  for f in sink1_${solver}_steps.csv sink2_${solver}_steps.csv; do
+    awk -F, 'NR == 1 { for (i = 1; i <= NF; ++i) col[$i] = i; next }
+             { d = $col["drained"]; c += $col["clamped"] } END { exit !(d > 0 && c > 0) }' "$f" ||
+      fail "$f: no particle drained or slowed by the guard"
+  done
+done
 
 expect_error() {  # expect_error PATTERN COMMAND...
   local pattern=$1
@@ -50,7 +64,6 @@ expect_error() {  # expect_error PATTERN COMMAND...
 }
 # An existing output file: only rank 0 sees it; every rank stops.
 expect_error "two.h5" mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o two.h5 --quiet
-expect_error "guard" mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o c.h5 --guard --quiet
 expect_error "dt" mpirun_n 2 "$fgn" simulate dam.json --backend cpu --steps 60 --dt 0.001 --resume part.h5 --quiet
 sed 's/"l0": 0.05/"l0": -1/' dam.json > bad.json
 expect_error "physics.l0" mpirun_n 2 "$fgn" simulate bad.json --backend cpu -o b.h5 --quiet

@@ -190,7 +190,7 @@ Gap run_both(const Communicator& comm, Single& single, Multi& multi, const HostP
     multi.step();
   }
   const std::vector<Particle> all = multi.gather_fluid();  // on rank 0
-  EXPECT_EQ(multi.last_stats().fluid, initial.counts().fluid);
+  EXPECT_EQ(multi.last_stats().fluid, single.particles().fluid_count());
   Gap g;
   if (comm.rank() != 0) {
     EXPECT_TRUE(all.empty());
@@ -201,11 +201,18 @@ Gap run_both(const Communicator& comm, Single& single, Multi& multi, const HostP
   std::vector<std::uint32_t> ids(h.size());
   single.particles().id.copy_to_host(ids.data());
   EXPECT_EQ(all.size(), h.counts().fluid);
-  std::vector<std::size_t> row(initial.size(), 0);
+  constexpr std::size_t none = ~std::size_t{0};
+  std::vector<std::size_t> row(initial.size(), none);
   for (std::size_t i = h.counts().boundary(); i < h.size(); ++i) row[ids[i]] = i;
   for (std::size_t k = 0; k < all.size(); ++k) {
-    EXPECT_EQ(all[k].id, initial.counts().boundary() + k);  // each fluid id once
-    if (all[k].id >= initial.size()) continue;
+    if (k > 0) {
+      EXPECT_LT(all[k - 1].id, all[k].id);  // each fluid id once
+    }
+    // The same particles as the single run's (both removed the same ones).
+    if (all[k].id >= initial.size() || row[all[k].id] == none) {
+      ADD_FAILURE() << "particle " << all[k].id << " is not in the single-rank run";
+      continue;
+    }
     const std::size_t i = row[all[k].id];
     g.x = std::max(g.x, static_cast<double>(norm(all[k].x - h.position[i])));
     g.u = std::max(g.u, static_cast<double>(norm(all[k].u - h.velocity[i])));
@@ -249,6 +256,95 @@ TEST(DistributedFgn, EqualsTheSingleRankSolver) {
   EXPECT_LT(g.x, 1e-5) << comm.size() << " ranks";
   EXPECT_GT(g.moved, 0.02);
   std::printf("distributed FGN on %d ranks after 40 steps: max |dx| %.3g m\n", comm.size(), g.x);
+}
+
+// A sink at the column's foot, in the front's way, drains the same particles as in the single-rank
+// run; both solvers. (40 steps: later the collapse amplifies rounding beyond 1e-5 m, with or without
+// a sink.)
+TEST(DistributedSinks, DrainAsTheSingleRankSolvers) {
+  const Communicator comm = Communicator::world();
+  Scene scene = parse_scene(dam_json, "dam.json");
+  Sink sink;
+  sink.box = {{0.78f, 0.f, 0.f}, {1.4f, 0.3f, 0.12f}};
+  scene.sinks.push_back(sink);
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cpu);
+  {
+    MpsSolver single(ctx, scene, initial);
+    DistributedMpsSolver multi(comm, scene, 0, 25);
+    const Gap g = run_both(comm, single, multi, initial, 40);
+    EXPECT_GT(multi.last_stats().drained, 0u);
+    EXPECT_EQ(multi.last_stats().drained, single.last_stats().drained);
+    EXPECT_EQ(multi.last_stats().removed, single.last_stats().removed);
+    if (g.root) {
+    EXPECT_LT(g.x, 1e-5) << comm.size() << " ranks";
+  }
+  }
+  const std::string path = std::string(FGN_SOURCE_DIR) + "/models/fgn_default.h5";
+  const nn::FgnModel model = nn::load_model(path);
+  FgnSolver single(ctx, scene, initial, model, path);
+  DistributedFgnSolver multi(comm, scene, model, path, Backend::cpu, 0, 25);
+  const Gap g = run_both(comm, single, multi, initial, 40);
+  EXPECT_GT(multi.last_stats().drained, 0u);
+  EXPECT_EQ(multi.last_stats().drained, single.last_stats().drained);
+  if (g.root) {
+    EXPECT_LT(g.x, 1e-5) << comm.size() << " ranks";
+  }
+}
+
+// Guard mode: a run faster than solver.max_speed goes on with the runaway particles slowed to it,
+// as in the single-rank run; without the guard the same step stops every rank.
+TEST(DistributedGuard, SlowsRunawayParticlesAsTheSingleRankSolvers) {
+  const Communicator comm = Communicator::world();
+  Scene scene = parse_scene(dam_json, "dam.json");
+  scene.solver.max_speed = 0.8f;  // the collapse passes it within a few dozen steps
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cpu);
+  {
+    MpsSolver single(ctx, scene, initial);
+    single.set_guard(true);
+    DistributedMpsSolver multi(comm, scene, 0, 25);
+    multi.set_guard(true);
+    std::uint64_t clamped_single = 0, clamped_multi = 0;
+    for (int k = 0; k < 60; ++k) {
+      single.step();
+      multi.step();
+      clamped_single += single.last_stats().clamped;
+      clamped_multi += multi.last_stats().clamped;
+      EXPECT_LE(multi.last_stats().max_speed, 2.f);
+    }
+    EXPECT_GT(clamped_multi, 0u);
+    EXPECT_NEAR(static_cast<double>(clamped_multi), static_cast<double>(clamped_single), 0.02 * clamped_single + 2);
+    const Gap g = run_both(comm, single, multi, initial, 0);
+    if (g.root) {
+    EXPECT_LT(g.x, 1e-4) << comm.size() << " ranks";
+  }
+    DistributedMpsSolver strict(comm, scene, 0, 25);
+    EXPECT_THROW(
+        for (int k = 0; k < 60; ++k) strict.step(), SimulationError);
+  }
+  const std::string path = std::string(FGN_SOURCE_DIR) + "/models/fgn_default.h5";
+  const nn::FgnModel model = nn::load_model(path);
+  FgnSolver single(ctx, scene, initial, model, path);
+  single.set_guard(true);
+  DistributedFgnSolver multi(comm, scene, model, path, Backend::cpu, 0, 25);
+  multi.set_guard(true);
+  std::uint64_t clamped_single = 0, clamped_multi = 0;
+  for (int k = 0; k < 60; ++k) {
+    single.step();
+    multi.step();
+    clamped_single += single.last_stats().clamped;
+    clamped_multi += multi.last_stats().clamped;
+  }
+  EXPECT_GT(clamped_multi, 0u);
+  EXPECT_NEAR(static_cast<double>(clamped_multi), static_cast<double>(clamped_single), 0.02 * clamped_single + 2);
+  const Gap g = run_both(comm, single, multi, initial, 0);
+  if (g.root) {
+    EXPECT_LT(g.x, 1e-4) << comm.size() << " ranks";
+  }
+  DistributedFgnSolver strict(comm, scene, model, path, Backend::cpu, 0, 25);
+  EXPECT_THROW(
+      for (int k = 0; k < 60; ++k) strict.step(), SimulationError);
 }
 
 // Each rank's step on the GPU (ranks sharing one card): the same run as the CPU's.
