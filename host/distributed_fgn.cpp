@@ -26,8 +26,8 @@ float distributed_fgn_ghost_width_l0(const nn::FgnModel& model, float re_n_l0) {
 struct DistributedFgnSolver::Impl {
   dist::Communicator comm;
   Scene scene;
-  // The scene of each rank's local step: no sinks and no speed limit there (this class drains,
-  // checks and guards its own particles over every rank).
+  // The scene of each rank's local step: no emitters, sinks or speed limit there (this class lets
+  // out, drains, checks and guards its own particles over every rank).
   Scene local_scene;
   nn::FgnModel model;
   std::string model_path;
@@ -39,12 +39,12 @@ struct DistributedFgnSolver::Impl {
   std::int64_t steps = 0;
   std::uint64_t removed = 0, drained = 0;
   bool guard = false;
+  std::unique_ptr<EmitterSchedule> emitters;
   DistributedFgnStats stats;
 
   Impl(const dist::Communicator& cm, const Scene& s, const nn::FgnModel& m, const std::string& path, Backend backend,
        int axis, int every, const SolverState* saved)
       : comm(cm), scene(s), model(m), model_path(path), rebalance_every(every), ctx(backend) {
-    FGN_EXPECTS(s.emitters.empty(), s.name, ": the distributed FGN solver has no emitters yet");
     FGN_EXPECTS(!has_moving_boundaries(s), s.name, ": the distributed FGN solver has no moving boundaries yet");
     nn::check_model_for_scene(model, model_path, scene);
     const float width = distributed_fgn_ghost_width_l0(model, s.solver.mps.re_number_density) * s.physics.l0;
@@ -55,14 +55,17 @@ struct DistributedFgnSolver::Impl {
       steps = saved->step;
       removed = saved->removed;
       share = std::make_unique<RankShare>(comm, *saved, axis, width);
+      emitters = std::make_unique<EmitterSchedule>(s, build_particles(s).size(), steps);
     } else {
       const HostParticles initial = build_particles(s);
       lattice = initial_lattice_constants(initial, s.physics.l0, s.solver.mps.re_number_density, s.solver.mps.re_laplacian);
       if (!scene.domain) scene.domain = scene_domain(s, initial);
       share = std::make_unique<RankShare>(comm, initial, axis, width);
+      emitters = std::make_unique<EmitterSchedule>(s, initial.size(), 0);
     }
     local_scene = scene;
     local_scene.sinks.clear();
+    local_scene.emitters.clear();
     local_scene.solver.max_speed = INFINITY;
     stats.step = steps;
     stats.removed = removed;
@@ -76,6 +79,7 @@ struct DistributedFgnSolver::Impl {
       drained += r.drained;
     }
     if (rebalance_every > 0 && steps > 0 && steps % rebalance_every == 0) share->rebalance();
+    if (!emitters->empty()) share->emit(*emitters, steps);
     std::vector<dist::Particle>& owned = share->owned;
     const std::vector<dist::Particle> ghosts = dist::gather_ghosts(comm, share->slabs, owned, share->ghost_width);
     HostParticles local;
@@ -132,6 +136,7 @@ struct DistributedFgnSolver::Impl {
     stats.fluid = comm.sum(static_cast<std::uint64_t>(owned.size()));
     stats.removed = removed;
     stats.drained = drained;
+    stats.emitted = emitters->emitted();
     stats.clamped = health.clamped;
   }
 };

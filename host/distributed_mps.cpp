@@ -81,11 +81,11 @@ struct DistributedMpsSolver::Impl {
   std::int64_t steps = 0;
   std::uint64_t removed = 0, drained = 0;
   bool guard = false;
+  std::unique_ptr<EmitterSchedule> emitters;
   DistributedMpsStats stats;
 
   Impl(const dist::Communicator& cm, const Scene& s, int axis, int every, const SolverState* saved)
       : comm(cm), scene(s), settings(s.solver.mps), rebalance_every(every) {
-    FGN_EXPECTS(s.emitters.empty(), s.name, ": the distributed MPS solver has no emitters yet");
     FGN_EXPECTS(!has_moving_boundaries(s), s.name, ": the distributed MPS solver has no moving boundaries yet");
     const float width = distributed_ghost_width_l0 * s.physics.l0;
     if (saved) {
@@ -94,11 +94,13 @@ struct DistributedMpsSolver::Impl {
       steps = saved->step;
       removed = saved->removed;
       share = std::make_unique<RankShare>(comm, *saved, axis, width);
+      emitters = std::make_unique<EmitterSchedule>(s, build_particles(s).size(), steps);
     } else {
       const HostParticles initial = build_particles(s);
       lattice = initial_lattice_constants(initial, s.physics.l0, settings.re_number_density, settings.re_laplacian);
       domain = scene_domain(s, initial);
       share = std::make_unique<RankShare>(comm, initial, axis, width);
+      emitters = std::make_unique<EmitterSchedule>(s, initial.size(), 0);
     }
     c = detail::mps::make_coefficients(s, lattice);
     const GridSpec spec = make_grid(domain.min, domain.max, c.re_lap);
@@ -239,6 +241,7 @@ struct DistributedMpsSolver::Impl {
       share->rebalance();
       bin_boundary();
     }
+    if (!emitters->empty()) share->emit(*emitters, steps);
     std::vector<dist::Particle>& owned = share->owned;
     const std::vector<std::uint32_t>& boundary_local = share->boundary_local;
     const HostParticles& boundary_all = share->boundary_all;
@@ -363,6 +366,7 @@ struct DistributedMpsSolver::Impl {
     stats.fluid = comm.sum(static_cast<std::uint64_t>(owned.size()));
     stats.removed = removed;
     stats.drained = drained;
+    stats.emitted = emitters->emitted();
     stats.clamped = health.clamped;
   }
 };

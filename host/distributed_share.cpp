@@ -109,6 +109,34 @@ RankShare::Removed RankShare::remove_outside(const Aabb& domain, const std::vect
   return r;
 }
 
+void RankShare::emit(EmitterSchedule& schedule, std::int64_t steps) {
+  for (const EmitterSchedule::Release& r : schedule.advance(steps)) {
+    const std::vector<Vec3>& layer = schedule.layer(r.source);
+    const std::size_t count = layer.size();
+    std::vector<Vec3> x(count), u(count);
+    std::vector<float> p(count), n(count);
+    std::vector<std::uint32_t> id(count);
+    std::vector<ParticleKind> kind(count);
+    const detail::EmitOp op{layer.data(), r.shift, schedule.velocity(r.source), 0, r.id0, x.data(), u.data(),
+                            p.data(), n.data(), id.data(), kind.data()};
+    for (std::uint32_t k = 0; k < count; ++k) {
+      op(k);
+      if (slabs.owner(x[k]) == comm.rank()) owned.push_back({x[k], u[k], p[k], n[k], id[k]});
+    }
+  }
+  std::vector<const Vec3*> layers;
+  for (std::size_t s = 0; s < schedule.sources(); ++s) layers.push_back(schedule.layer(s).data());
+  detail::ForceInflowOp inflow = schedule.inflow(steps, layers);
+  if (inflow.layers == 0) return;
+  for (dist::Particle& q : owned) {
+    inflow.id = &q.id;
+    inflow.x = &q.x;
+    inflow.u = &q.u;
+    inflow.first = 0;
+    inflow(0);
+  }
+}
+
 StepHealth step_health(const dist::Communicator& comm, std::vector<dist::Particle>& fluid, float limit, bool guard,
                        bool failed) {
   float speed = 0.f;  // +inf for a non-finite state

@@ -10,6 +10,7 @@
 #include "fgn/particles.hpp"
 #include "fgn/scene.hpp"
 #include "fgn/solver_state.hpp"
+#include "emitter_schedule.hpp"
 
 namespace fgn {
 
@@ -34,6 +35,10 @@ class RankShare {
     std::uint64_t total = 0, drained = 0;
   };
   Removed remove_outside(const Aabb& domain, const std::vector<Sink>& sinks);
+  // Before step `steps`: the emitters' layers due then (every rank advances the same schedule) join
+  // the fluid of the ranks whose slabs hold them, and the inflow buffer moves this rank's particles
+  // of it, as FluidBookkeeping::begin_step does.
+  void emit(EmitterSchedule& schedule, std::int64_t steps);
   // Every rank's fluid particles sorted by id, on rank 0 (empty on the others; collective).
   std::vector<dist::Particle> gather_all() const;
 

@@ -97,81 +97,48 @@ void FluidBookkeeping::remove_outside(const Aabb& domain) {
 void FluidBookkeeping::set_sources(const Scene& scene, std::int64_t steps_taken) {
   FGN_EXPECTS(scene.sinks.size() <= detail::KeepOutsideSinksOp::max_boxes, "at most ",
               detail::KeepOutsideSinksOp::max_boxes, " sinks");
-  FGN_EXPECTS(scene.emitters.size() * inflow_buffer_layers <= detail::ForceInflowOp::max_layers, "at most ",
-              detail::ForceInflowOp::max_layers / inflow_buffer_layers, " emitters");
   sinks_ = scene.sinks;
-  l0_ = scene.physics.l0;
-  dt_ = scene.physics.dt;
-  sources_.clear();
-  emitted_ = 0;
+  schedule_.reset();
+  layers_.clear();
   if (scene.emitters.empty()) return;
-  next_id_ = steps_taken == 0 ? ps_.size() : build_particles(scene).size();
-  for (const Emitter& e : scene.emitters) {
-    Source s{e, Buffer<Vec3>(ctx_.space()), 0, {}};
-    const std::vector<Vec3> layer = emitter_layer(e, l0_);
-    s.layer.copy_from_host(layer.data(), layer.size(), ctx_.stream());
-    s.layer_size = layer.size();
-    sources_.push_back(std::move(s));
+  // New particles take the ids after the initial state's (a resumed run's set has changed since).
+  const std::size_t first_id = steps_taken == 0 ? ps_.size() : build_particles(scene).size();
+  schedule_ = std::make_unique<EmitterSchedule>(scene, first_id, steps_taken);
+  for (std::size_t s = 0; s < schedule_->sources(); ++s) {
+    Buffer<Vec3> layer(ctx_.space());
+    layer.copy_from_host(schedule_->layer(s).data(), schedule_->layer(s).size(), ctx_.stream());
+    layers_.push_back(std::move(layer));
   }
-  // A resumed run replays the schedule of the steps before it (ids and the inflow buffer).
-  for (std::int64_t step = 0; step < steps_taken; ++step) emit_due(step, false);
   ctx_.synchronize();
 }
 
-// Layer k of an emitter leaves its plane at t_k = start + k l0/|v|; at the step's start time t it is
-// (t − t_k) |v| downstream, so layers due within one step are spaced l0 apart as the inflow is.
-// fill: append its particles (else only the bookkeeping, when a resumed run replays the schedule).
-void FluidBookkeeping::let_out(Source& s, std::int64_t k, std::int64_t steps, bool fill) {
-  const double per_layer = static_cast<double>(l0_) / static_cast<double>(norm(s.emitter.velocity));
-  const double t_k = s.emitter.start + static_cast<double>(k) * per_layer;
-  if (fill) {
+void FluidBookkeeping::emit_due(std::int64_t steps) {
+  for (const EmitterSchedule::Release& r : schedule_->advance(steps)) {
+    const std::size_t count = schedule_->layer(r.source).size();
     const auto first = static_cast<std::uint32_t>(ps_.size());
-    ps_.append_fluid(s.layer_size, ctx_.stream());
-    const Vec3 shift = static_cast<float>(static_cast<double>(steps) * dt_ - t_k) * s.emitter.velocity;
-    detail::parallel_for(ctx_, s.layer_size,
-                         detail::EmitOp{s.layer.data(), shift, s.emitter.velocity, first,
-                                        static_cast<std::uint32_t>(next_id_), ps_.position.data(), ps_.velocity.data(),
-                                        ps_.pressure.data(), ps_.number_density.data(), ps_.id.data(),
-                                        ps_.kind.data()});
-  }
-  s.recent.push_back({static_cast<std::uint32_t>(next_id_), t_k});
-  if (s.recent.size() > static_cast<std::size_t>(inflow_buffer_layers)) s.recent.erase(s.recent.begin());
-  next_id_ += s.layer_size;
-  emitted_ += s.layer_size;
-}
-
-void FluidBookkeeping::emit_due(std::int64_t steps, bool fill) {
-  const double t = static_cast<double>(steps) * dt_, t_prev = static_cast<double>(steps - 1) * dt_;
-  for (Source& s : sources_) {
-    const std::int64_t before = steps > 0 ? emitter_layers_by(s.emitter, l0_, t_prev) : 0;
-    const std::int64_t now = emitter_layers_by(s.emitter, l0_, t);
-    for (std::int64_t k = before; k < now; ++k) let_out(s, k, steps, fill);
+    ps_.append_fluid(count, ctx_.stream());
+    detail::parallel_for(ctx_, count,
+                         detail::EmitOp{layers_[r.source].data(), r.shift, schedule_->velocity(r.source), first, r.id0,
+                                        ps_.position.data(), ps_.velocity.data(), ps_.pressure.data(),
+                                        ps_.number_density.data(), ps_.id.data(), ps_.kind.data()});
   }
 }
 
 void FluidBookkeeping::force_inflow(std::int64_t steps) {
-  detail::ForceInflowOp op{};
+  std::vector<const Vec3*> layers;
+  for (const Buffer<Vec3>& l : layers_) layers.push_back(l.data());
+  detail::ForceInflowOp op = schedule_->inflow(steps, layers);
   op.id = ps_.id.data();
   op.x = ps_.position.data();
   op.u = ps_.velocity.data();
   op.first = static_cast<std::uint32_t>(ps_.fluid_begin());
-  const double t = static_cast<double>(steps) * dt_;
-  for (const Source& s : sources_)
-    for (const Layer& l : s.recent) {
-      op.id0[op.layers] = l.id0;
-      op.count[op.layers] = static_cast<std::uint32_t>(s.layer_size);
-      op.layer[op.layers] = s.layer.data();
-      op.shift[op.layers] = static_cast<float>(t - l.time) * s.emitter.velocity;
-      op.v[op.layers] = s.emitter.velocity;
-      ++op.layers;
-    }
   if (op.layers > 0 && ps_.fluid_count() > 0) detail::parallel_for(ctx_, ps_.fluid_count(), op);
 }
 
 void FluidBookkeeping::begin_step(std::int64_t steps, const Aabb& domain, CellGrid& fluid_grid) {
   if (steps > 0 && steps % removal_every == 0) remove_outside(domain);
-  if (!sources_.empty()) {
-    emit_due(steps, true);
+  if (schedule_) {
+    emit_due(steps);
     force_inflow(steps);
   }
   if (steps % reorder_every == 0 && ps_.fluid_count() > 1) {

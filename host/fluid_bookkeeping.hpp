@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -11,6 +12,7 @@
 #include "fgn/neighbor_search.hpp"
 #include "fgn/particles.hpp"
 #include "fgn/scene.hpp"
+#include "emitter_schedule.hpp"
 
 namespace fgn {
 
@@ -30,9 +32,7 @@ class FluidBookkeeping {
   void set_sources(const Scene& scene, std::int64_t steps_taken);
 
   // Before step `steps` (0-based): removal and reordering when due, the emitters' layers due by
-  // the step's start time, the inflow buffer (the newest inflow_buffer_layers layers of each emitter
-  // moved at the emitter's velocity), then the snapshot.
-  static constexpr int inflow_buffer_layers = 3;
+  // the step's start time and the inflow buffer (EmitterSchedule), then the snapshot.
   void begin_step(std::int64_t steps, const Aabb& domain, CellGrid& fluid_grid);
   // Enqueues the health value (largest fluid speed, +inf for non-finite state) into device memory.
   void health_async();
@@ -51,7 +51,7 @@ class FluidBookkeeping {
   // Fluid particles removed since the start: outside the domain or in a sink (drained() of them).
   std::size_t removed() const { return removed_; }
   std::size_t drained() const { return drained_; }
-  std::size_t emitted() const { return emitted_; }
+  std::size_t emitted() const { return schedule_ ? schedule_->emitted() : 0; }
   // A run continued from a saved state starts with that state's count.
   void set_removed(std::size_t n) { removed_ = n; }
 
@@ -67,29 +67,17 @@ class FluidBookkeeping {
   void remove_outside(const Aabb& domain);
   template <class KeepOp>
   std::size_t remove_unkept(const KeepOp& op);  // returns how many were removed
-  void emit_due(std::int64_t steps, bool fill);
+  void emit_due(std::int64_t steps);
 
   Context& ctx_;
   ParticleSet& ps_;
   Copy snapshot_, scratch_;
   Buffer<std::uint32_t> keep_, slot_, map_, info_;
-  std::size_t removed_ = 0, drained_ = 0, emitted_ = 0;
-  struct Layer {
-    std::uint32_t id0;  // ids id0 … id0 + layer size − 1
-    double time;        // when it left the emitter's plane
-  };
-  struct Source {
-    Emitter emitter;
-    Buffer<Vec3> layer;
-    std::size_t layer_size = 0;
-    std::vector<Layer> recent;  // the inflow buffer: the newest layers, oldest first
-  };
-  void let_out(Source& s, std::int64_t k, std::int64_t steps, bool fill);
+  std::size_t removed_ = 0, drained_ = 0;
   void force_inflow(std::int64_t steps);
-  std::vector<Source> sources_;
+  std::unique_ptr<EmitterSchedule> schedule_;  // null without emitters
+  std::vector<Buffer<Vec3>> layers_;           // each emitter's layer, in the context's memory
   std::vector<Sink> sinks_;
-  float l0_ = 0, dt_ = 0;
-  std::size_t next_id_ = 0;
   bool guard_ = false;
   std::uint32_t clamped_last_ = 0;
   std::uint64_t clamped_total_ = 0;

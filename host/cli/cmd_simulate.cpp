@@ -320,11 +320,11 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
            [f] {
              const DistributedFgnStats& st = f->last_stats();
              return detail::concat(st.step, ",", f->time(), ",", st.max_speed, ",", st.fluid, ",", st.removed, ",",
-                                   st.drained, ",", st.clamped);
+                                   st.clamped, ",", st.emitted, ",", st.drained);
            },
            [f] { return detail::concat("max|u| ", f->last_stats().max_speed, " m/s, fluid ", f->last_stats().fluid); },
            [f] { return f->last_stats().clamped; },
-           "step,time_s,max_speed,fluid,removed,drained,clamped"};
+           "step,time_s,max_speed,fluid,removed,clamped,emitted,drained"};
   } else {
     mps = resumed ? std::make_unique<DistributedMpsSolver>(comm, scene, resumed->state)
                   : std::make_unique<DistributedMpsSolver>(comm, scene);
@@ -336,14 +336,14 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
              const DistributedMpsStats& st = m->last_stats();
              return detail::concat(st.step, ",", m->time(), ",", st.cg_iterations, ",", st.cg_converged ? 1 : 0, ",",
                                    st.cg_relative_residual, ",", st.max_speed, ",", st.fluid, ",", st.removed, ",",
-                                   st.drained, ",", st.clamped);
+                                   st.clamped, ",", st.emitted, ",", st.drained);
            },
            [m] {
              return detail::concat("CG ", m->last_stats().cg_iterations, " it, max|u| ", m->last_stats().max_speed,
                                    " m/s, fluid ", m->last_stats().fluid);
            },
            [m] { return m->last_stats().clamped; },
-           "step,time_s,cg_iterations,cg_converged,cg_relative_residual,max_speed,fluid,removed,drained,clamped"};
+           "step,time_s,cg_iterations,cg_converged,cg_relative_residual,max_speed,fluid,removed,clamped,emitted,drained"};
   }
   const HostParticles initial = build_particles(scene);  // the boundary the file stores
   std::unique_ptr<TrajectoryWriter> writer;

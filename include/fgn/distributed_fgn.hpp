@@ -6,8 +6,8 @@
 // particles within that depth (the chain of the graphs, message-passing layers, number density and
 // gradient). One ghost exchange and one migration per step.
 //
-// Sinks drain and guard mode slows runaway particles as in the single-process run. Not yet:
-// emitters, moving boundaries, device buffers in the exchanges.
+// Emitters let fluid in, sinks drain it and guard mode slows runaway particles as in the single-
+// process run. Not yet: moving boundaries, device buffers in the exchanges.
 #pragma once
 
 #include <cstdint>
@@ -35,6 +35,7 @@ struct DistributedFgnStats {
   std::uint64_t fluid = 0;      // every rank's
   std::uint64_t removed = 0;    // left the domain or drained, every rank's
   std::uint64_t drained = 0;    // of the removed, those taken out by sinks
+  std::uint64_t emitted = 0;    // let in by emitters since the start
   std::uint64_t clamped = 0;    // guard mode: particles slowed to solver.max_speed after this step
 };
 

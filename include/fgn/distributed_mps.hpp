@@ -6,8 +6,8 @@
 // owned rows (ghost entries exchanged before every matrix-vector product, dot products summed over
 // ranks), then corrects and migrates its own particles. With one rank it is MpsSolver's step.
 //
-// Sinks drain and guard mode slows runaway particles as in the single-process run. Not yet:
-// emitters, moving boundaries, the CUDA backend, reordering by cell.
+// Emitters let fluid in, sinks drain it and guard mode slows runaway particles as in the single-
+// process run. Not yet: moving boundaries, the CUDA backend, reordering by cell.
 #pragma once
 
 #include <cstdint>
@@ -35,6 +35,7 @@ struct DistributedMpsStats {
   std::uint64_t fluid = 0;      // every rank's
   std::uint64_t removed = 0;    // left the domain or drained, every rank's
   std::uint64_t drained = 0;    // of the removed, those taken out by sinks
+  std::uint64_t emitted = 0;    // let in by emitters since the start
   std::uint64_t clamped = 0;    // guard mode: particles slowed to solver.max_speed after this step
 };
 

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # fgn simulate under mpirun, as a user runs it: 2 ranks give the trajectory of one rank with MPS and
 # with FGN (same frames, the same particles, positions within 10⁻⁵ m), also when stopped at a
-# checkpoint and resumed on 2 ranks or on 1, and with a sink and the guard; bad input stops every
-# rank with exit status 2 and the message, without hanging.
+# checkpoint and resumed on 2 ranks or on 1, with a sink and the guard, and with an emitter; bad
+# input stops every rank with exit status 2 and the message, without hanging.
 #   tests/cli/mpi_simulate.sh FGN_BINARY COMPARE_TOOL MPIEXEC WORK_DIR
 set -euo pipefail
 fgn=$1
@@ -51,6 +51,21 @@ for solver in mps fgn; do
       fail "$f: no particle drained or slowed by the guard"
   done
 done
+# An emitter above a shallow pool: 2 ranks let in the same particles as 1, also when stopped at a
+# checkpoint and resumed (the schedule replayed).
+cat > emit.json <<'JSON'
+{"name": "mpi_emit", "physics": {"l0": 0.05, "dt": 0.002},
+ "container": {"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.625]},
+ "fluid": [{"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.125]}],
+ "emitters": [{"shape": "rect", "center": [1.0, 0.125, 0.45], "velocity": [0, 0, -2], "size": [0.6, 0.15]}],
+ "run": {"steps": 40}, "output": {"every": 10}}
+JSON
+"$fgn" simulate emit.json --backend cpu -o emit1.h5 --quiet
+mpirun_n 2 "$fgn" simulate emit.json --backend cpu -o emit2.h5 --steps 20 --checkpoint-every 10 --quiet
+mpirun_n 2 "$fgn" simulate emit.json --backend cpu --steps 40 --resume emit2.h5 --quiet
+"$compare" --by-id 1e-5 emit2.h5 emit1.h5 || fail "the resumed 2-rank run with an emitter differs from the 1-rank run"
+awk -F, 'NR == 1 { for (i = 1; i <= NF; ++i) col[$i] = i; next } { e = $col["emitted"] } END { exit !(e == 144) }' \
+  emit2_steps.csv || fail "emit2_steps.csv: the emitted column does not end at 4 layers of 36"
 
 expect_error() {  # expect_error PATTERN COMMAND...
   local pattern=$1

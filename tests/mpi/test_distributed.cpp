@@ -202,21 +202,25 @@ Gap run_both(const Communicator& comm, Single& single, Multi& multi, const HostP
   single.particles().id.copy_to_host(ids.data());
   EXPECT_EQ(all.size(), h.counts().fluid);
   constexpr std::size_t none = ~std::size_t{0};
-  std::vector<std::size_t> row(initial.size(), none);
-  for (std::size_t i = h.counts().boundary(); i < h.size(); ++i) row[ids[i]] = i;
+  std::vector<std::size_t> row(initial.size(), none);  // by id (emitted particles' ids come after)
+  for (std::size_t i = h.counts().boundary(); i < h.size(); ++i) {
+    if (ids[i] >= row.size()) row.resize(ids[i] + 1, none);
+    row[ids[i]] = i;
+  }
   for (std::size_t k = 0; k < all.size(); ++k) {
     if (k > 0) {
       EXPECT_LT(all[k - 1].id, all[k].id);  // each fluid id once
     }
     // The same particles as the single run's (both removed the same ones).
-    if (all[k].id >= initial.size() || row[all[k].id] == none) {
+    if (all[k].id >= row.size() || row[all[k].id] == none) {
       ADD_FAILURE() << "particle " << all[k].id << " is not in the single-rank run";
       continue;
     }
     const std::size_t i = row[all[k].id];
     g.x = std::max(g.x, static_cast<double>(norm(all[k].x - h.position[i])));
     g.u = std::max(g.u, static_cast<double>(norm(all[k].u - h.velocity[i])));
-    g.moved = std::max(g.moved, static_cast<double>(norm(all[k].x - initial.position[all[k].id])));
+    if (all[k].id < initial.size())
+      g.moved = std::max(g.moved, static_cast<double>(norm(all[k].x - initial.position[all[k].id])));
   }
   return g;
 }
@@ -287,6 +291,39 @@ TEST(DistributedSinks, DrainAsTheSingleRankSolvers) {
   const Gap g = run_both(comm, single, multi, initial, 40);
   EXPECT_GT(multi.last_stats().drained, 0u);
   EXPECT_EQ(multi.last_stats().drained, single.last_stats().drained);
+  if (g.root) {
+    EXPECT_LT(g.x, 1e-5) << comm.size() << " ranks";
+  }
+}
+
+// An emitter above a shallow pool, its layers straddling the slabs of 2 and 4 ranks: the same
+// particles let in (ids, places) as by the single-rank solvers, the inflow buffer included.
+const char* emitter_json = R"({"physics": {"l0": 0.05, "dt": 0.002},
+  "container": {"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.625]},
+  "fluid": [{"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.125]}],
+  "emitters": [{"shape": "rect", "center": [1.0, 0.125, 0.45], "velocity": [0, 0, -2], "size": [0.6, 0.15]}]})";
+
+TEST(DistributedEmitters, LetInAsTheSingleRankSolvers) {
+  const Communicator comm = Communicator::world();
+  const Scene scene = parse_scene(emitter_json, "emitter.json");
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cpu);
+  {
+    MpsSolver single(ctx, scene, initial);
+    DistributedMpsSolver multi(comm, scene, 0, 25);
+    const Gap g = run_both(comm, single, multi, initial, 40);
+    EXPECT_EQ(multi.last_stats().emitted, 4u * 36u);  // a layer of 12 x 3 every 0.025 s from t = 0
+    EXPECT_EQ(multi.last_stats().emitted, single.last_stats().emitted);
+    if (g.root) {
+      EXPECT_LT(g.x, 1e-5) << comm.size() << " ranks";
+    }
+  }
+  const std::string path = std::string(FGN_SOURCE_DIR) + "/models/fgn_default.h5";
+  const nn::FgnModel model = nn::load_model(path);
+  FgnSolver single(ctx, scene, initial, model, path);
+  DistributedFgnSolver multi(comm, scene, model, path, Backend::cpu, 0, 25);
+  const Gap g = run_both(comm, single, multi, initial, 40);
+  EXPECT_EQ(multi.last_stats().emitted, single.last_stats().emitted);
   if (g.root) {
     EXPECT_LT(g.x, 1e-5) << comm.size() << " ranks";
   }
