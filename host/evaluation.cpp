@@ -118,6 +118,25 @@ double chamfer_distance(Span<const Vec3> from, Span<const Vec3> to) {
   return sum / static_cast<double>(from.size());
 }
 
+DensityDivergence density_divergence(const Scene& scene, const LatticeConstants& lattice, const HostParticles& all,
+                                     std::uint32_t first) {
+  FGN_EXPECTS(first <= all.size(), "density_divergence: first row ", first, " beyond ", all.size(), " particles");
+  const std::size_t rows = all.size() - first;
+  DensityDivergence r;
+  r.number_density.assign(all.size(), 0.f);
+  r.divergence.assign(rows, 0.f);
+  r.unknown.assign(rows, 0);
+  if (rows == 0) return r;
+  const detail::mps::Coefficients c = detail::mps::make_coefficients(scene, lattice);
+  Context ctx(Backend::cpu);
+  const NeighborList list = rows_of(ctx, all, first, c.re_n);
+  detail::parallel_for_cpu(rows, detail::mps::DensityDivergenceOp{c, all.position.data(), all.velocity.data(),
+                                                                   {list.offsets().data(), list.indices().data()},
+                                                                   first, r.number_density.data(), r.divergence.data(),
+                                                                   r.unknown.data()});
+  return r;
+}
+
 FieldMetrics field_metrics(const Scene& scene, const LatticeConstants& lattice, const HostParticles& boundary,
                            Span<const Vec3> x, Span<const Vec3> u) {
   FieldMetrics m;
@@ -125,14 +144,10 @@ FieldMetrics field_metrics(const Scene& scene, const LatticeConstants& lattice, 
   if (x.size() == 0) return m;
   const HostParticles all = with_fluid(boundary, x, u);
   const auto nb = static_cast<std::uint32_t>(all.size() - x.size());
-  const detail::mps::Coefficients c = detail::mps::make_coefficients(scene, lattice);
-  Context ctx(Backend::cpu);
-  const NeighborList list = rows_of(ctx, all, nb, c.re_n);
-  std::vector<float> n(all.size(), 0.f), div(x.size(), 0.f);
-  std::vector<std::uint8_t> interior(x.size(), 0);
-  detail::parallel_for_cpu(x.size(), detail::mps::DensityDivergenceOp{c, all.position.data(), all.velocity.data(),
-                                                                       {list.offsets().data(), list.indices().data()},
-                                                                       nb, n.data(), div.data(), interior.data()});
+  const DensityDivergence state = density_divergence(scene, lattice, all, nb);
+  const std::vector<float>& n = state.number_density;
+  const std::vector<float>& div = state.divergence;
+  const std::vector<std::uint8_t>& interior = state.unknown;
   const double eta = lattice.n0;
   double dd = 0, di = 0, dv = 0;
   std::size_t ni = 0;

@@ -79,6 +79,7 @@ struct FgnSolver::Impl {
   ParticleSet ps;
   NetRun adv, col, prs;
   float r_adv, r_col, r_prs;
+  float model_dt;  // the time step of the model's training data (the pressure net's div_dt feature)
   GraphBuilder builder;
   NodeGraph graph1, pairs, graph2;
   CellGrid boundary_grid, fluid_grid;  // the number-density search (2.1 l0)
@@ -106,6 +107,7 @@ struct FgnSolver::Impl {
         r_adv(adv.model.cutoff_l0 * s.physics.l0),
         r_col(col.model.cutoff_l0 * s.physics.l0),
         r_prs(prs.model.cutoff_l0 * s.physics.l0),
+        model_dt(model.dt),
         builder(context, make_grid(domain.min, domain.max, std::max({r_adv, r_prs, c.re_n}))),
         graph1(context.space()),
         pairs(context.space()),
@@ -204,14 +206,16 @@ struct FgnSolver::Impl {
     mark(fgn_graph2);
     ps.pressure.fill_zero(ctx.stream());
     if (graph2.num_nodes > 0) {
-      prs.features.resize(graph2.num_nodes, 5);
+      prs.features.resize(graph2.num_nodes, prs.model.inputs.size());
       detail::parallel_for(ctx, graph2.num_nodes,
                            ft::PressureFeaturesOp{graph2.node_particle.data(), v + nd, ps.number_density.data() + nd,
-                                                  ps.kind.data() + nd, 1.f / c.n0, prs.in, prs.features.data()});
+                                                  ps.kind.data() + nd, nn::reads_divergence(prs.model) ? divergence.data() : nullptr,
+                                                  1.f / c.n0, model_dt, prs.in, prs.features.data()});
       prs.run(ctx, graph2, graph2.num_nodes);
       detail::parallel_for(ctx, graph2.num_nodes,
                            detail::fgn_step::ScatterPressureOp{prs.out.data(), graph2.node_particle.data(), prs.outs,
-                                                               nd, ps.pressure.data()});
+                                                               model_dt == dt ? 1.f : model_dt / dt, nd,
+                                                               ps.pressure.data()});
     }
     mark(fgn_pressure);
 

@@ -83,9 +83,19 @@ std::vector<std::string> input_names(NetRole r) {
   switch (r) {
     case NetRole::advection: return {"vx", "vy", "vz", "fluid", "gx", "gy", "gz", "log10_nu"};
     case NetRole::collision: return {"dx", "dy", "dz", "dvx", "dvy", "dvz"};
-    case NetRole::pressure: return {"vx", "vy", "vz", "eta", "fluid"};
+    case NetRole::pressure: return {"vx", "vy", "vz", "eta", "fluid", "div_dt"};
   }
   return {};
+}
+
+bool accepts_inputs(NetRole r, const std::vector<std::string>& inputs) {
+  if (inputs == input_names(r)) return true;
+  const std::vector<std::string> without_divergence = {"vx", "vy", "vz", "eta", "fluid"};
+  return r == NetRole::pressure && inputs == without_divergence;
+}
+
+bool reads_divergence(const NetModel& net) {
+  return net.role == NetRole::pressure && !net.inputs.empty() && net.inputs.back() == "div_dt";
 }
 
 std::vector<std::string> output_names(NetRole r) {
@@ -136,6 +146,8 @@ NetModel new_net(NetRole role, const NetworkConfig& config, float cutoff_l0, std
   m.config = config;
   m.cutoff_l0 = cutoff_l0;
   m.inputs = input_names(role);
+  // A pressure net configured with one input fewer: the five features without div_dt.
+  if (role == NetRole::pressure && config.inputs + 1 == static_cast<int>(m.inputs.size())) m.inputs.pop_back();
   m.outputs = output_names(role);
   FGN_EXPECTS(static_cast<int>(m.inputs.size()) == config.inputs && static_cast<int>(m.outputs.size()) == config.outputs,
               to_string(role), " network: the configuration has ", config.inputs, " inputs and ", config.outputs,
@@ -228,7 +240,7 @@ FgnModel load_model(const std::string& path) {
     n.cutoff_l0 = static_cast<float>(h5::read_attribute_double(g, "cutoff_l0"));
     FGN_EXPECTS(n.cutoff_l0 > 0 && n.cutoff_l0 < 10, where, ": cutoff_l0 ", n.cutoff_l0, " is out of range");
     if (h5::has_attribute(g, "training")) n.training = h5::read_attribute_string(g, "training");
-    FGN_EXPECTS(n.inputs == input_names(r), where, ": the network reads features ", nlohmann::json(n.inputs).dump(),
+    FGN_EXPECTS(accepts_inputs(r, n.inputs), where, ": the network reads features ", nlohmann::json(n.inputs).dump(),
                 ", this build computes ", nlohmann::json(input_names(r)).dump());
     FGN_EXPECTS(n.outputs == output_names(r), where, ": the network predicts ", nlohmann::json(n.outputs).dump(),
                 ", this build expects ", nlohmann::json(output_names(r)).dump());

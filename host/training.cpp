@@ -92,10 +92,11 @@ struct Sample {
 // Builds samples of one role from host frames; keeps per-scene device state (boundary, grids).
 class SampleBuilder {
  public:
-  SampleBuilder(Context& ctx, const TrainingData& data, NetRole role, float cutoff_l0)
-      : ctx_(ctx), data_(data), role_(role), cutoff_(cutoff_l0 * data.l0), x_(ctx.space()), v_(ctx.space()),
-        kind_(ctx.space()), nstar_(ctx.space()), carry_(ctx.space()), field_(ctx.space()), pressure_(ctx.space()),
-        boundary_x_(ctx.space()), graph1_(ctx.space()) {}
+  SampleBuilder(Context& ctx, const TrainingData& data, const nn::NetModel& net)
+      : ctx_(ctx), data_(data), role_(net.role), cutoff_(net.cutoff_l0 * data.l0),
+        divergence_(nn::reads_divergence(net)), x_(ctx.space()), v_(ctx.space()), kind_(ctx.space()),
+        nstar_(ctx.space()), carry_(ctx.space()), field_(ctx.space()), pressure_(ctx.space()),
+        divergence_buf_(ctx.space()), boundary_x_(ctx.space()), graph1_(ctx.space()) {}
 
   // Builds the sample of frame f of scene k with the given standardisation.
   void build(std::size_t k, std::size_t f, const ft::Standardizer& in, const ft::Standardizer& out, Sample& s) {
@@ -184,12 +185,24 @@ class SampleBuilder {
       carry_.copy_from_host(carry.data(), n, ctx_.stream());
       pressure_.resize(n);
       pressure_.copy_from_host(p.data(), n, ctx_.stream());
+      if (divergence_) {
+        // ⟨∇·u⟩ at x** with the solver's operator, as FgnSolver computes it before the pressure net.
+        const HostParticles all = with_fluid(scene.boundary, Span<const Vec3>(st.x_2star.data(), nf),
+                                             Span<const Vec3>(st.v_2star.data(), nf));
+        const auto nd = static_cast<std::uint32_t>(scene.boundary.counts().dummy);
+        const DensityDivergence dd = density_divergence(scene_of(scene.info), scene.info.lattice, all, nd);
+        std::vector<float> div(n, 0.f);
+        std::copy(dd.divergence.begin(), dd.divergence.end(), div.begin() + nd);
+        divergence_buf_.copy_from_host(div.data(), n, ctx_.stream());
+      }
       gb.build_pressure(ctx_, x_.view(), carry_.view(), cutoff_, s.graph);
       NodeGraph& gr = s.graph;
-      s.features.resize(gr.num_nodes, 5);
+      const std::size_t cols = divergence_ ? 6 : 5;
+      s.features.resize(gr.num_nodes, cols);
       detail::parallel_for(ctx_, gr.num_nodes,
                            ft::PressureFeaturesOp{gr.node_particle.data(), v_.data(), nstar_.data(), kind_.data(),
-                                                  static_cast<float>(1.0 / scene.info.lattice.n0), in,
+                                                  divergence_ ? divergence_buf_.data() : nullptr,
+                                                  static_cast<float>(1.0 / scene.info.lattice.n0), dt, in,
                                                   s.features.data()});
       s.output_rows = gr.num_nodes;
       s.target.resize(gr.num_nodes, 1);
@@ -232,12 +245,13 @@ class SampleBuilder {
   const TrainingData& data_;
   NetRole role_;
   float cutoff_;
+  bool divergence_;  // the pressure net reads dt ⟨∇·u⟩ (nn::reads_divergence)
   Buffer<Vec3> x_, v_;
   Buffer<ParticleKind> kind_;
   Buffer<float> nstar_;
   Buffer<std::uint8_t> carry_;
   Buffer<Vec3> field_;
-  Buffer<float> pressure_;
+  Buffer<float> pressure_, divergence_buf_;
   Buffer<Vec3> boundary_x_;
   NodeGraph graph1_;
   std::map<std::size_t, std::unique_ptr<GraphBuilder>> builders_;
@@ -321,7 +335,7 @@ struct Trainer {
   std::vector<std::uint32_t> host_nodes;
 
   Trainer(Context& c, const TrainingData& d, nn::NetModel& n)
-      : ctx(c), data(d), net(n), network(n.config, c.space()), builder(c, d, n.role, n.cutoff_l0), sample(c.space()),
+      : ctx(c), data(d), net(n), network(n.config, c.space()), builder(c, d, n), sample(c.space()),
         cache(c.space()), out(c.space()), dout(c.space()), params(c.space()), grad(c.space()), m(c.space()),
         v(c.space()), loss(1, c.space()) {
     params.copy_from_host(net.parameters.data(), net.parameters.size());
@@ -464,7 +478,7 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
     resume_v = h5::read_all<float>(dv, 0);
   } else {
     // Standardisation from up to stats_frames training frames, evenly spaced.
-    SampleBuilder sb(ctx, data, st.role, cutoff);
+    SampleBuilder sb(ctx, data, net);
     std::vector<std::pair<std::size_t, std::size_t>> stats;
     const std::size_t every = std::max<std::size_t>(1, train_frames.size() / std::max<std::size_t>(1, st.stats_frames));
     for (std::size_t i = 0; i < train_frames.size(); i += every) stats.push_back(train_frames[i]);

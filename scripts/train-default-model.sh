@@ -7,7 +7,7 @@
 #   environment: FGN (the fgn binary, default build/fgn), FGN_BACKEND (auto), EPOCHS (4),
 #                FRAMES (training frames per epoch and net, 6000), STEPS (1000), EVERY (2),
 #                PHYSICS_STEPS (300), PHYSICS_EVERY (3), RESIDUAL_WEIGHT (the pressure net's
-#                pressure-equation residual in its loss, 0: MSE only, as the shipped model)
+#                pressure-equation residual in its loss; 1, as the shipped model; 0: MSE only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 fgn=${FGN:-build/fgn}
@@ -20,7 +20,7 @@ steps=${STEPS:-1000}
 physics_steps=${PHYSICS_STEPS:-300}
 every=${EVERY:-2}
 physics_every=${PHYSICS_EVERY:-3}
-residual_weight=${RESIDUAL_WEIGHT:-0}
+residual_weight=${RESIDUAL_WEIGHT:-1}
 mkdir -p "$work" "$(dirname "$model")"
 log="${model%.h5}_training.csv"
 

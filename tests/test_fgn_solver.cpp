@@ -8,6 +8,8 @@
 #include <fstream>
 
 #include "fgn/dataset.hpp"
+#include "fgn/detail/fgn_feature_ops.hpp"
+#include "fgn/detail/fgn_step_ops.hpp"
 #include "fgn/error.hpp"
 #include "fgn/fgn_solver.hpp"
 #include "fgn/label_recorder.hpp"
@@ -77,14 +79,98 @@ TEST(FgnModel, RoundTripsAndRefusesBadFiles) {
   EXPECT_THROW(nn::check_model_for_scene(partial, path, scene), Error);
 }
 
+// Pressure nets read dt·⟨∇·u⟩ as a sixth feature by default; nets of the five features without it
+// (the paper's, and models made before it) still round-trip and load; other feature lists are refused.
+TEST(FgnModel, PressureNetsWithAndWithoutTheDivergenceFeature) {
+  const nn::NetModel full = nn::new_net(nn::NetRole::pressure, nn::default_config(nn::NetRole::pressure),
+                                        nn::default_cutoff(nn::NetRole::pressure), 1);
+  ASSERT_EQ(full.inputs.size(), 6u);
+  EXPECT_EQ(full.inputs.back(), "div_dt");
+  EXPECT_TRUE(nn::reads_divergence(full));
+  nn::NetworkConfig five = nn::default_config(nn::NetRole::pressure);
+  --five.inputs;
+  const nn::NetModel paper = nn::new_net(nn::NetRole::pressure, five, nn::default_cutoff(nn::NetRole::pressure), 1);
+  ASSERT_EQ(paper.inputs.size(), 5u);
+  EXPECT_EQ(paper.inputs.back(), "fluid");
+  EXPECT_FALSE(nn::reads_divergence(paper));
+  EXPECT_TRUE(nn::accepts_inputs(nn::NetRole::pressure, paper.inputs));
+  EXPECT_FALSE(nn::accepts_inputs(nn::NetRole::advection, {"vx", "vy", "vz", "fluid", "gx", "gy", "gz"}));
+  nn::NetworkConfig four = five;
+  --four.inputs;
+  EXPECT_THROW(nn::new_net(nn::NetRole::pressure, four, 1.705f, 1), Error);
+
+  nn::FgnModel m = test::untrained_model(0.05f, 3);
+  m.pressure = paper;
+  const std::string path = temp_path("fgn_model_five_pressure_features.h5");
+  nn::save_model(path, m, true);
+  const nn::FgnModel r = nn::load_model(path);
+  EXPECT_EQ(r.net(nn::NetRole::pressure).inputs, paper.inputs);
+  EXPECT_EQ(r.net(nn::NetRole::pressure).parameters, paper.parameters);
+  // A feature list this build does not compute.
+  m.pressure->inputs.back() = "temperature";
+  nn::save_model(path, m, true);
+  try {
+    (void)nn::load_model(path);
+    ADD_FAILURE() << "a pressure net reading 'temperature' loaded";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("temperature"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+  }
+}
+
+// The pressure features of a node: its particle's velocity, η = n/n0, the fluid flag and dt·⟨∇·u⟩,
+// standardised; five columns without a divergence.
+TEST(FgnFeatures, PressureFeaturesReadTheNodesParticles) {
+  const std::uint32_t node_particle[2] = {2, 0};
+  const Vec3 v[3] = {{1, 2, 3}, {0, 0, 0}, {-1, 0.5f, 4}};
+  const float n[3] = {10, 0, 12};
+  const ParticleKind kind[3] = {ParticleKind::wall, ParticleKind::fluid, ParticleKind::fluid};
+  const float div[3] = {-3, 0, 5};
+  detail::features::Standardizer s;
+  for (int c = 0; c < 6; ++c) {
+    s.mean[c] = 0.5f * c;
+    s.std[c] = 2.f;
+    s.inv_std[c] = 0.5f;
+  }
+  float out[12];
+  for (std::uint32_t k = 0; k < 2; ++k)
+    detail::features::PressureFeaturesOp{node_particle, v, n, kind, div, 0.1f, 0.002f, s, out}(k);
+  const float want[12] = {-1, 0.5f, 4, 1.2f, 1, 0.01f, 1, 2, 3, 1, 0, -0.006f};
+  for (int c = 0; c < 12; ++c) EXPECT_FLOAT_EQ(out[c], (want[c] - 0.5f * (c % 6)) * 0.5f) << c;
+  for (std::uint32_t k = 0; k < 2; ++k)
+    detail::features::PressureFeaturesOp{node_particle, v, n, kind, nullptr, 0.1f, 0.002f, s, out}(k);
+  for (int c = 0; c < 10; ++c) EXPECT_FLOAT_EQ(out[c], (want[(c / 5) * 6 + c % 5] - 0.5f * (c % 5)) * 0.5f) << c;
+}
+
+// The predicted pressure, de-standardised, scaled by dt_m/dt and clamped at 0, lands on its particle.
+TEST(FgnStep, ScatterPressureScalesByTheTrainingStep) {
+  const float prediction[3] = {1.f, -3.f, 0.5f};
+  const std::uint32_t node_particle[3] = {2, 0, 1};
+  detail::features::Standardizer s;
+  s.mean[0] = 100.f;
+  s.std[0] = 40.f;
+  for (float scale : {1.f, 0.5f}) {
+    float p[6] = {-1, -1, -1, -1, -1, -1};
+    for (std::uint32_t k = 0; k < 3; ++k)
+      detail::fgn_step::ScatterPressureOp{prediction, node_particle, s, scale, 3, p}(k);
+    EXPECT_FLOAT_EQ(p[5], scale * 140.f);
+    EXPECT_FLOAT_EQ(p[3], 0.f);  // 100 − 120 < 0 is clamped
+    EXPECT_FLOAT_EQ(p[4], scale * 120.f);
+    EXPECT_FLOAT_EQ(p[0], -1.f);  // before `first`: untouched
+  }
+}
+
 TEST(FgnTraining, LowersTheLossAndResumesFromACheckpoint) {
   const TrainingData data = load_training_data({small_dataset()});
   ASSERT_EQ(data.frames(), 40u);
   Context ctx(Backend::cpu);
-  for (nn::NetRole role : {nn::NetRole::advection, nn::NetRole::pressure}) {
+  // The pressure net with and without its divergence feature.
+  for (int variant = 0; variant < 3; ++variant) {
+    const nn::NetRole role = variant == 0 ? nn::NetRole::advection : nn::NetRole::pressure;
     TrainSettings st;
     st.role = role;
     st.config = nn::default_config(role);
+    if (variant == 2) --st.config.inputs;
     st.epochs = 4;
     st.learning_rate = 3e-3;
     st.lr_step_epochs = 10;
@@ -96,7 +182,7 @@ TEST(FgnTraining, LowersTheLossAndResumesFromACheckpoint) {
     EXPECT_LT(reps.back().train_loss, 0.5 * reps.front().train_loss) << nn::to_string(role);
     EXPECT_TRUE(std::isfinite(reps.back().holdout_loss));
     // Two epochs with a checkpoint, then a resumed run to four: the same network.
-    st.checkpoint = temp_path(std::string("fgn_train_") + nn::to_string(role) + ".ckpt");
+    st.checkpoint = temp_path(std::string("fgn_train_") + nn::to_string(role) + std::to_string(variant) + ".ckpt");
     st.epochs = 2;
     train_network(ctx, data, st, nullptr);
     st.epochs = 4;
@@ -197,8 +283,15 @@ TEST(FgnSolver, RolloutFallsUnderGravityOnTheCpu) {
 
 TEST(FgnSolverCuda, StepsAgreeWithCpu) {
   FGN_REQUIRE_CUDA();
-  const nn::FgnModel m = test::untrained_model(0.05f, 11);
-  for (int steps : {1, 10}) {
+  nn::FgnModel m = test::untrained_model(0.05f, 11);
+  for (int steps : {1, 10, -10}) {
+    if (steps < 0) {  // a pressure net of the five features without dt·div u
+      nn::NetworkConfig five = nn::default_config(nn::NetRole::pressure);
+      --five.inputs;
+      m.pressure = nn::new_net(nn::NetRole::pressure, five, nn::default_cutoff(nn::NetRole::pressure), 11);
+      for (float& sd : m.pressure->output_std) sd = 1e-3f;
+      steps = -steps;
+    }
     const auto a = rollout(Backend::cpu, m, steps);
     for (bool fused : {false, true}) {
       const auto b = rollout(Backend::cuda, m, steps, fused);

@@ -1,4 +1,5 @@
 // `fgn train --net NET --data DATA.h5 --out MODEL.h5`: trains networks on MPS labels.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -27,7 +28,7 @@ struct TrainCommand {
   double lr = 1e-3, lr_gamma = 1.0 / 3.0, holdout = 0.1, cutoff = -1, residual_weight = 0;
   std::size_t max_frames = 0;
   std::uint64_t seed = 0;
-  bool resume = false, overwrite = false, quiet = false;
+  bool resume = false, overwrite = false, quiet = false, no_divergence = false;
 };
 
 int run_train(const TrainCommand& c) {
@@ -39,6 +40,8 @@ int run_train(const TrainCommand& c) {
   FGN_EXPECTS(c.residual_weight == 0 || (roles.size() == 1 && roles[0] == nn::NetRole::pressure),
               "--residual-weight (the pressure-equation term of the loss) applies to the pressure net only: give --net "
               "pressure (got --net ", c.net, ")");
+  FGN_EXPECTS(!c.no_divergence || std::find(roles.begin(), roles.end(), nn::NetRole::pressure) != roles.end(),
+              "--no-divergence applies to the pressure net only (got --net ", c.net, ")");
   if (!c.overwrite) {
     std::ifstream exists(c.out);
     FGN_EXPECTS(!exists.good(), c.out, " exists (use --overwrite to replace it)");
@@ -69,6 +72,7 @@ int run_train(const TrainCommand& c) {
     st.config = nn::default_config(role);
     if (c.layers >= 0) st.config.layers = c.layers;
     if (c.latent > 0) st.config.latent = c.latent;
+    if (c.no_divergence && role == nn::NetRole::pressure) --st.config.inputs;  // the last feature, div_dt
     st.cutoff_l0 = c.cutoff > 0 ? static_cast<float>(c.cutoff) : nn::default_cutoff(role);
     st.epochs = c.epochs;
     st.learning_rate = c.lr;
@@ -137,6 +141,8 @@ void add_train_command(CLI::App& app) {
                   "(0: MSE only)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  cmd->add_flag("--no-divergence", c->no_divergence,
+                "Pressure net: the paper's five features (velocity, number density, fluid flag) without dt·div u");
   cmd->add_option("--backend", c->backend, "auto, cpu or cuda")->check(CLI::IsMember({"auto", "cpu", "cuda"}))->capture_default_str();
   cmd->add_option("--checkpoint", c->checkpoint, "Checkpoint file (default: <out>.<net>.ckpt)");
   cmd->add_flag("--resume", c->resume, "Continue from the checkpoint");

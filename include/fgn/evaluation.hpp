@@ -25,6 +25,17 @@ namespace fgn {
 // with a growing shell); 0 when `from` is empty, +inf when `to` is empty.
 double chamfer_distance(Span<const Vec3> from, Span<const Vec3> to);
 
+// The solver's number density and velocity divergence at a state `all` (ordered dummy, wall, fluid)
+// on the CPU: detail::mps::DensityDivergenceOp at re_n with every particle as a neighbour, for the
+// rows r = 0, 1, … of particles first + r.
+struct DensityDivergence {
+  std::vector<float> number_density;  // per particle (0 before `first`)
+  std::vector<float> divergence;      // per row, s⁻¹
+  std::vector<std::uint8_t> unknown;  // per row: n ≥ β n0 (a pressure unknown, not free surface)
+};
+DensityDivergence density_divergence(const Scene& scene, const LatticeConstants& lattice, const HostParticles& all,
+                                     std::uint32_t first);
+
 struct FieldMetrics {
   std::size_t fluid = 0;
   double density_deviation_mean = 0, density_deviation_max = 0;  // |Δη_i| over fluid particles

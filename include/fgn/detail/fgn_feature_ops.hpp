@@ -69,20 +69,25 @@ struct CollisionFeaturesOp {
   }
 };
 
-// Pressure net, per node: [vx, vy, vz, η = n*/n0, fluid], standardised.
+// Pressure net, per node: [vx, vy, vz, η = n*/n0, fluid, dt ⟨∇·u⟩], standardised, with dt the model's
+// training time step; the last column only where `divergence` is given (nets of the five features,
+// nn::reads_divergence).
 struct PressureFeaturesOp {
   const std::uint32_t* node_particle;
   const Vec3* velocity;
   const float* number_density;
   const ParticleKind* kind;
-  float inv_n0;
+  const float* divergence;  // s⁻¹, indexed as velocity; null: five features
+  float inv_n0, dt;
   Standardizer s;
-  float* out;  // nodes × 5
+  float* out;  // nodes × 6 (× 5 without divergence)
   FGN_HD void operator()(std::uint32_t k) const {
     const std::uint32_t i = node_particle[k];
     const Vec3 v = velocity[i];
-    const float f[5] = {v.x, v.y, v.z, number_density[i] * inv_n0, kind[i] == ParticleKind::fluid ? 1.f : 0.f};
-    for (int c = 0; c < 5; ++c) out[5 * static_cast<std::size_t>(k) + c] = s.forward(c, f[c]);
+    const float f[6] = {v.x, v.y, v.z, number_density[i] * inv_n0, kind[i] == ParticleKind::fluid ? 1.f : 0.f,
+                        divergence ? dt * divergence[i] : 0.f};
+    const int cols = divergence ? 6 : 5;
+    for (int c = 0; c < cols; ++c) out[cols * static_cast<std::size_t>(k) + c] = s.forward(c, f[c]);
   }
 };
 

@@ -52,14 +52,18 @@ struct CollideOp {
 };
 
 // p̂ of graph-2 node k to its particle, clamped at 0 (as MPS does); pressure was zeroed before.
+// `scale` = dt_m/dt for a run at a step dt other than the training data's dt_m: the pressure whose
+// correction −(dt/ρ)∇p is the trained step's velocity correction (the velocity change that removes
+// a divergence does not depend on the step; the pressure that gives it scales as 1/dt). 1 at dt_m.
 struct ScatterPressureOp {
   const float* prediction;  // nodes × 1
   const std::uint32_t* node_particle;
   features::Standardizer s;
+  float scale;
   std::uint32_t first;  // node_particle counts from this particle
   float* pressure;
   FGN_HD void operator()(std::uint32_t k) const {
-    const float p = s.inverse(0, prediction[k]);
+    const float p = scale * s.inverse(0, prediction[k]);
     pressure[first + node_particle[k]] = p > 0.f ? p : 0.f;
   }
 };

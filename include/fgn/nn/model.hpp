@@ -27,8 +27,16 @@ std::vector<NetRole> parse_net_roles(const std::string& name);  // one of those,
 //             every viscosity);
 //  collision: edge features [xi−xj (3), vi−vj (3)] of close pairs → Δv per fluid particle
 //             (sum over its edges, eq. 17);
-//  pressure:  node features [vx, vy, vz, eta = n*/n0, fluid] → p.
+//  pressure:  node features [vx, vy, vz, eta = n*/n0, fluid, div_dt = dt_m ⟨∇·u⟩] → p, all at x**,
+//             dt_m the time step of the training data (FgnModel::dt, whatever the run's step):
+//             eta and div_dt are the two halves of the MPS pressure equation's source term (its
+//             density and divergence parts), so the net sees the whole right-hand side it answers.
+//             Pressure nets of the first five features only (models made before div_dt) still load
+//             and run (reads_divergence).
 std::vector<std::string> input_names(NetRole r);
+// Whether a feature list is one this build computes for the role (input_names, or for the pressure
+// net also the five features without div_dt).
+bool accepts_inputs(NetRole r, const std::vector<std::string>& inputs);
 std::vector<std::string> output_names(NetRole r);
 // Kind of network and default configuration (paper §3.5 sizes; advection and pressure 2 message-
 // passing layers, collision 1).
@@ -46,6 +54,9 @@ struct NetModel {
   std::vector<float> parameters;  // make_layout(config).parameter_count values
   std::string training;           // how it was trained (command line, data, epochs, losses)
 };
+
+// A pressure net that reads div_dt (its sixth feature).
+bool reads_divergence(const NetModel& net);
 
 struct FgnModel {
   float l0 = 0.f;   // particle spacing the model was trained at, m
