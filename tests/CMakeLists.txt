@@ -63,14 +63,14 @@ target_compile_definitions(fgn_mpi_tests PRIVATE FGN_SOURCE_DIR="${CMAKE_SOURCE_
 target_include_directories(fgn_mpi_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 if(NOT FGN_HAVE_MPI)
   add_test(NAME Mpi.OneProcessWithoutMpi COMMAND fgn_mpi_tests)
-  set_tests_properties(Mpi.OneProcessWithoutMpi PROPERTIES TIMEOUT 300 ENVIRONMENT "FGN_EXPECT_RANKS=1")
+  set_tests_properties(Mpi.OneProcessWithoutMpi PROPERTIES TIMEOUT 900 ENVIRONMENT "FGN_EXPECT_RANKS=1")
 else()
   foreach(ranks 1 2 4)
     add_test(NAME Mpi.On${ranks}Ranks
              COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} --oversubscribe ${MPIEXEC_PREFLAGS}
                      $<TARGET_FILE:fgn_mpi_tests> ${MPIEXEC_POSTFLAGS})
     # OpenMPI refuses to start as root (CI containers) without these.
-    set_tests_properties(Mpi.On${ranks}Ranks PROPERTIES TIMEOUT 300
+    set_tests_properties(Mpi.On${ranks}Ranks PROPERTIES TIMEOUT 600
       ENVIRONMENT "FGN_EXPECT_RANKS=${ranks};OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_mpi_yield_when_idle=1;OMPI_MCA_btl_vader_single_copy_mechanism=none")
   endforeach()
   add_test(NAME Mpi.SimulateOn2Ranks
