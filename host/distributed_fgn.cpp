@@ -10,7 +10,6 @@
 #include "fgn/error.hpp"
 #include "fgn/fgn_solver.hpp"
 #include "distributed_share.hpp"
-#include "fluid_bookkeeping.hpp"
 
 namespace fgn {
 
@@ -37,9 +36,7 @@ struct DistributedFgnSolver::Impl {
   Context ctx;
   std::unique_ptr<FgnSolver> solver;  // the single-rank step on this rank's share, kept between steps
   std::int64_t steps = 0;
-  std::uint64_t removed = 0, drained = 0;
-  bool guard = false;
-  std::unique_ptr<EmitterSchedule> emitters;
+  std::unique_ptr<DistributedBookkeeping> book;
   DistributedFgnStats stats;
 
   Impl(const dist::Communicator& cm, const Scene& s, const nn::FgnModel& m, const std::string& path, Backend backend,
@@ -53,33 +50,26 @@ struct DistributedFgnSolver::Impl {
       lattice = saved->lattice;
       scene.domain = saved->domain;
       steps = saved->step;
-      removed = saved->removed;
       share = std::make_unique<RankShare>(comm, *saved, axis, width);
-      emitters = std::make_unique<EmitterSchedule>(s, build_particles(s).size(), steps);
+      book = std::make_unique<DistributedBookkeeping>(s, steps, saved->removed, nullptr);
     } else {
       const HostParticles initial = build_particles(s);
       lattice = initial_lattice_constants(initial, s.physics.l0, s.solver.mps.re_number_density, s.solver.mps.re_laplacian);
       if (!scene.domain) scene.domain = scene_domain(s, initial);
       share = std::make_unique<RankShare>(comm, initial, axis, width);
-      emitters = std::make_unique<EmitterSchedule>(s, initial.size(), 0);
+      book = std::make_unique<DistributedBookkeeping>(s, 0, 0, &initial);
     }
     local_scene = scene;
     local_scene.sinks.clear();
     local_scene.emitters.clear();
     local_scene.solver.max_speed = INFINITY;
-    stats.step = steps;
-    stats.removed = removed;
-    stats.fluid = comm.sum(static_cast<std::uint64_t>(share->owned.size()));
+    book->count(stats, *share, steps, StepHealth{});
   }
 
   void step() {
-    if (steps > 0 && steps % FluidBookkeeping::removal_every == 0) {
-      const RankShare::Removed r = share->remove_outside(*scene.domain, scene.sinks);
-      removed += r.total;
-      drained += r.drained;
-    }
+    book->remove_due(*share, steps, *scene.domain);
     if (rebalance_every > 0 && steps > 0 && steps % rebalance_every == 0) share->rebalance();
-    if (!emitters->empty()) share->emit(*emitters, steps);
+    book->emit_due(*share, steps);
     std::vector<dist::Particle>& owned = share->owned;
     const std::vector<dist::Particle> ghosts = dist::gather_ghosts(comm, share->slabs, owned, share->ghost_width);
     HostParticles local;
@@ -119,7 +109,7 @@ struct DistributedFgnSolver::Impl {
     } catch (const SimulationError& e) {
       failure = e.what();
     }
-    const StepHealth health = step_health(comm, next, scene.solver.max_speed, guard, !failure.empty());
+    const StepHealth health = step_health(comm, next, scene.solver.max_speed, book->guard, !failure.empty());
     const double max_speed = health.max_speed;
     if (!health.ok)
       throw SimulationError(detail::concat("distributed FGN step ", steps + 1, ": ",
@@ -131,13 +121,7 @@ struct DistributedFgnSolver::Impl {
     owned = std::move(next);
     dist::migrate(comm, share->slabs, owned);
     steps += 1;
-    stats.step = steps;
-    stats.max_speed = static_cast<float>(max_speed);
-    stats.fluid = comm.sum(static_cast<std::uint64_t>(owned.size()));
-    stats.removed = removed;
-    stats.drained = drained;
-    stats.emitted = emitters->emitted();
-    stats.clamped = health.clamped;
+    book->count(stats, *share, steps, health);
   }
 };
 
@@ -150,11 +134,11 @@ DistributedFgnSolver::DistributedFgnSolver(const dist::Communicator& comm, const
                                            int axis, int rebalance_every)
     : impl_(std::make_unique<Impl>(comm, scene, model, model_path, backend, axis, rebalance_every, &state)) {}
 SolverState DistributedFgnSolver::state() const {
-  return impl_->share->state(impl_->steps, impl_->removed, impl_->lattice, *impl_->scene.domain);
+  return impl_->share->state(impl_->steps, impl_->book->removed(), impl_->lattice, *impl_->scene.domain);
 }
 DistributedFgnSolver::~DistributedFgnSolver() = default;
 void DistributedFgnSolver::step() { impl_->step(); }
-void DistributedFgnSolver::set_guard(bool on) { impl_->guard = on; }
+void DistributedFgnSolver::set_guard(bool on) { impl_->book->guard = on; }
 std::int64_t DistributedFgnSolver::steps_taken() const { return impl_->steps; }
 double DistributedFgnSolver::time() const { return static_cast<double>(impl_->steps) * impl_->scene.physics.dt; }
 const DistributedFgnStats& DistributedFgnSolver::last_stats() const { return impl_->stats; }

@@ -16,17 +16,8 @@
 #include "fgn/error.hpp"
 #include "fgn/neighbor_search.hpp"
 #include "distributed_share.hpp"
-#include "fluid_bookkeeping.hpp"
+#include "mps_ops_launchers.hpp"
 
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ViscosityOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::AdvectOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::CollisionOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyCollisionOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::DensityDivergenceOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::InitialGuessOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ScatterPressureOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::PressureGradientOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyPressureOp)
 
 namespace fgn {
 namespace {
@@ -79,9 +70,7 @@ struct DistributedMpsSolver::Impl {
   std::vector<std::uint8_t> unknown;
   std::vector<double> diag, rhs, solution;
   std::int64_t steps = 0;
-  std::uint64_t removed = 0, drained = 0;
-  bool guard = false;
-  std::unique_ptr<EmitterSchedule> emitters;
+  std::unique_ptr<DistributedBookkeeping> book;
   DistributedMpsStats stats;
 
   Impl(const dist::Communicator& cm, const Scene& s, int axis, int every, const SolverState* saved)
@@ -92,24 +81,21 @@ struct DistributedMpsSolver::Impl {
       lattice = saved->lattice;
       domain = saved->domain;
       steps = saved->step;
-      removed = saved->removed;
       share = std::make_unique<RankShare>(comm, *saved, axis, width);
-      emitters = std::make_unique<EmitterSchedule>(s, build_particles(s).size(), steps);
+      book = std::make_unique<DistributedBookkeeping>(s, steps, saved->removed, nullptr);
     } else {
       const HostParticles initial = build_particles(s);
       lattice = initial_lattice_constants(initial, s.physics.l0, settings.re_number_density, settings.re_laplacian);
       domain = scene_domain(s, initial);
       share = std::make_unique<RankShare>(comm, initial, axis, width);
-      emitters = std::make_unique<EmitterSchedule>(s, initial.size(), 0);
+      book = std::make_unique<DistributedBookkeeping>(s, 0, 0, &initial);
     }
     c = detail::mps::make_coefficients(s, lattice);
     const GridSpec spec = make_grid(domain.min, domain.max, c.re_lap);
     boundary_grid.set_spec(spec);
     fluid_grid.set_spec(spec);
     bin_boundary();
-    stats.step = steps;
-    stats.removed = removed;
-    stats.fluid = comm.sum(static_cast<std::uint64_t>(share->owned.size()));
+    book->count(stats, *share, steps, StepHealth{});
   }
 
   void bin_boundary() {
@@ -232,16 +218,12 @@ struct DistributedMpsSolver::Impl {
   }
 
   void step() {
-    if (steps > 0 && steps % FluidBookkeeping::removal_every == 0) {
-      const RankShare::Removed r = share->remove_outside(domain, scene.sinks);
-      removed += r.total;
-      drained += r.drained;
-    }
+    book->remove_due(*share, steps, domain);
     if (rebalance_every > 0 && steps > 0 && steps % rebalance_every == 0) {
       share->rebalance();
       bin_boundary();
     }
-    if (!emitters->empty()) share->emit(*emitters, steps);
+    book->emit_due(*share, steps);
     std::vector<dist::Particle>& owned = share->owned;
     const std::vector<std::uint32_t>& boundary_local = share->boundary_local;
     const HostParticles& boundary_all = share->boundary_all;
@@ -346,7 +328,7 @@ struct DistributedMpsSolver::Impl {
       owned[k].number_density = nden[nb + k];
     }
     // Health over every rank: a bad step is undone on all of them.
-    const StepHealth health = step_health(comm, owned, scene.solver.max_speed, guard, false);
+    const StepHealth health = step_health(comm, owned, scene.solver.max_speed, book->guard, false);
     const double max_speed = health.max_speed;
     if (!health.ok) {
       owned = before;
@@ -358,16 +340,10 @@ struct DistributedMpsSolver::Impl {
     for (std::uint32_t k = 0; k < nb; ++k) boundary_pressure[k] = p[k];
     dist::migrate(comm, share->slabs, owned);
     steps += 1;
-    stats.step = steps;
+    book->count(stats, *share, steps, health);
     stats.cg_iterations = cg.iterations;
     stats.cg_converged = cg.converged;
     stats.cg_relative_residual = cg.relative_residual;
-    stats.max_speed = static_cast<float>(max_speed);
-    stats.fluid = comm.sum(static_cast<std::uint64_t>(owned.size()));
-    stats.removed = removed;
-    stats.drained = drained;
-    stats.emitted = emitters->emitted();
-    stats.clamped = health.clamped;
   }
 };
 
@@ -378,11 +354,11 @@ DistributedMpsSolver::DistributedMpsSolver(const dist::Communicator& comm, const
                                            int axis, int rebalance_every)
     : impl_(std::make_unique<Impl>(comm, scene, axis, rebalance_every, &state)) {}
 SolverState DistributedMpsSolver::state() const {
-  return impl_->share->state(impl_->steps, impl_->removed, impl_->lattice, impl_->domain);
+  return impl_->share->state(impl_->steps, impl_->book->removed(), impl_->lattice, impl_->domain);
 }
 DistributedMpsSolver::~DistributedMpsSolver() = default;
 void DistributedMpsSolver::step() { impl_->step(); }
-void DistributedMpsSolver::set_guard(bool on) { impl_->guard = on; }
+void DistributedMpsSolver::set_guard(bool on) { impl_->book->guard = on; }
 std::int64_t DistributedMpsSolver::steps_taken() const { return impl_->steps; }
 double DistributedMpsSolver::time() const { return static_cast<double>(impl_->steps) * impl_->scene.physics.dt; }
 const DistributedMpsStats& DistributedMpsSolver::last_stats() const { return impl_->stats; }

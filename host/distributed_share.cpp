@@ -6,6 +6,7 @@
 
 #include "fgn/detail/particle_ops.hpp"
 #include "fgn/error.hpp"
+#include "fluid_bookkeeping.hpp"
 
 namespace fgn {
 RankShare::RankShare(const dist::Communicator& c, const HostParticles& initial, int ax, float width)
@@ -135,6 +136,36 @@ void RankShare::emit(EmitterSchedule& schedule, std::int64_t steps) {
     inflow.first = 0;
     inflow(0);
   }
+}
+
+DistributedBookkeeping::DistributedBookkeeping(const Scene& scene, std::int64_t steps_taken, std::uint64_t removed,
+                                               const HostParticles* initial)
+    : sinks_(scene.sinks), removed_(removed) {
+  if (scene.emitters.empty()) return;
+  const std::size_t first_id = initial ? initial->size() : build_particles(scene).size();
+  emitters_ = std::make_unique<EmitterSchedule>(scene, first_id, steps_taken);
+}
+
+void DistributedBookkeeping::remove_due(RankShare& share, std::int64_t steps, const Aabb& domain) {
+  if (steps == 0 || steps % FluidBookkeeping::removal_every != 0) return;
+  const RankShare::Removed r = share.remove_outside(domain, sinks_);
+  removed_ += r.total;
+  drained_ += r.drained;
+}
+
+void DistributedBookkeeping::emit_due(RankShare& share, std::int64_t steps) {
+  if (emitters_) share.emit(*emitters_, steps);
+}
+
+void DistributedBookkeeping::count(dist::StepStats& st, const RankShare& share, std::int64_t step,
+                                   const StepHealth& health) const {
+  st.step = step;
+  st.max_speed = static_cast<float>(health.max_speed);
+  st.fluid = share.comm.sum(static_cast<std::uint64_t>(share.owned.size()));
+  st.removed = removed_;
+  st.drained = drained_;
+  st.emitted = emitters_ ? emitters_->emitted() : 0;
+  st.clamped = health.clamped;
 }
 
 StepHealth step_health(const dist::Communicator& comm, std::vector<dist::Particle>& fluid, float limit, bool guard,

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "fgn/distributed.hpp"
@@ -64,5 +65,30 @@ struct StepHealth {
 };
 StepHealth step_health(const dist::Communicator& comm, std::vector<dist::Particle>& fluid, float limit, bool guard,
                        bool failed);
+
+// What both distributed solvers do to the fluid besides the physics, as FluidBookkeeping does in one
+// process: removal from the domain and drainage by the sinks on its schedule, the emitters, guard
+// mode, and the counts of a step.
+class DistributedBookkeeping {
+ public:
+  // For a run after `steps_taken` steps with `removed` particles removed so far; `initial`: the
+  // scene's particles of a fresh run (null when resumed: they are built if the emitters need their
+  // count, the first new id).
+  DistributedBookkeeping(const Scene& scene, std::int64_t steps_taken, std::uint64_t removed,
+                         const HostParticles* initial);
+  // Before step `steps`: the removal when due (collective).
+  void remove_due(RankShare& share, std::int64_t steps, const Aabb& domain);
+  // Before step `steps`, after any rebalance: the emitters' layers due (RankShare::emit).
+  void emit_due(RankShare& share, std::int64_t steps);
+  // The counts after step `step`, with the health check's result (collective: the fluid is summed).
+  void count(dist::StepStats& st, const RankShare& share, std::int64_t step, const StepHealth& health) const;
+  std::uint64_t removed() const { return removed_; }
+  bool guard = false;
+
+ private:
+  std::vector<Sink> sinks_;
+  std::unique_ptr<EmitterSchedule> emitters_;  // null without emitters
+  std::uint64_t removed_ = 0, drained_ = 0;
+};
 
 }  // namespace fgn

@@ -18,6 +18,7 @@
 #include "fgn/nn/networks.hpp"
 #include "fluid_bookkeeping.hpp"
 #include "moving_boundary.hpp"
+#include "mps_ops_launchers.hpp"
 
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::AdvectionFeaturesOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::CollisionFeaturesOp)
@@ -25,9 +26,6 @@ FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::PressureFeaturesOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::fgn_step::AdvectOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::fgn_step::CollideOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::fgn_step::ScatterPressureOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::DensityDivergenceOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::PressureGradientOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyPressureOp)
 
 namespace fgn {
 

@@ -24,16 +24,8 @@
 #include "fgn/neighbor_search.hpp"
 #include "fluid_bookkeeping.hpp"
 #include "moving_boundary.hpp"
+#include "mps_ops_launchers.hpp"
 
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ViscosityOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::AdvectOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::CollisionOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyCollisionOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::DensityDivergenceOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::InitialGuessOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ScatterPressureOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::PressureGradientOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyPressureOp)
 FGN_DECLARE_CUDA_COUNT(fgn::detail::FlagCountOp)
 
 namespace fgn {

@@ -284,10 +284,21 @@ struct DistributedRun {
   std::function<double()> time;
   std::function<std::vector<dist::Particle>()> gather;
   std::function<SolverState()> state;
-  // The step log's row after a step (no newline) and the progress line's detail.
-  std::function<std::string()> log_row, detail;
-  std::function<std::uint64_t()> clamped;  // guard mode: particles slowed after the last step
-  std::string log_header;
+  std::function<const dist::StepStats&()> stats;
+  // The solver's own columns of the step log (after step and time, before the fluid's; with their
+  // header, which ends in a comma) and of the progress line.
+  std::function<std::string()> solver_columns, solver_detail;
+  std::string solver_header;
+
+  std::string log_header() const { return "step,time_s," + solver_header + "max_speed,fluid,removed,clamped,emitted,drained"; }
+  std::string log_row() const {
+    const dist::StepStats& st = stats();
+    return detail::concat(st.step, ",", time(), ",", solver_columns(), st.max_speed, ",", st.fluid, ",", st.removed, ",",
+                          st.clamped, ",", st.emitted, ",", st.drained);
+  }
+  std::string progress_detail() const {
+    return detail::concat(solver_detail(), "max|u| ", stats().max_speed, " m/s, fluid ", stats().fluid);
+  }
 };
 
 // Where a distributed run writes, and what its checkpoints must match.
@@ -317,14 +328,8 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     f->set_guard(o.guard);
     run = {[f] { f->step(); }, [f] { return f->steps_taken(); }, [f] { return f->time(); },
            [f] { return f->gather_fluid(); }, [f] { return f->state(); },
-           [f] {
-             const DistributedFgnStats& st = f->last_stats();
-             return detail::concat(st.step, ",", f->time(), ",", st.max_speed, ",", st.fluid, ",", st.removed, ",",
-                                   st.clamped, ",", st.emitted, ",", st.drained);
-           },
-           [f] { return detail::concat("max|u| ", f->last_stats().max_speed, " m/s, fluid ", f->last_stats().fluid); },
-           [f] { return f->last_stats().clamped; },
-           "step,time_s,max_speed,fluid,removed,clamped,emitted,drained"};
+           [f]() -> const dist::StepStats& { return f->last_stats(); },
+           [] { return std::string(); }, [] { return std::string(); }, ""};
   } else {
     mps = resumed ? std::make_unique<DistributedMpsSolver>(comm, scene, resumed->state)
                   : std::make_unique<DistributedMpsSolver>(comm, scene);
@@ -332,18 +337,13 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     m->set_guard(o.guard);
     run = {[m] { m->step(); }, [m] { return m->steps_taken(); }, [m] { return m->time(); },
            [m] { return m->gather_fluid(); }, [m] { return m->state(); },
+           [m]() -> const dist::StepStats& { return m->last_stats(); },
            [m] {
              const DistributedMpsStats& st = m->last_stats();
-             return detail::concat(st.step, ",", m->time(), ",", st.cg_iterations, ",", st.cg_converged ? 1 : 0, ",",
-                                   st.cg_relative_residual, ",", st.max_speed, ",", st.fluid, ",", st.removed, ",",
-                                   st.clamped, ",", st.emitted, ",", st.drained);
+             return detail::concat(st.cg_iterations, ",", st.cg_converged ? 1 : 0, ",", st.cg_relative_residual, ",");
            },
-           [m] {
-             return detail::concat("CG ", m->last_stats().cg_iterations, " it, max|u| ", m->last_stats().max_speed,
-                                   " m/s, fluid ", m->last_stats().fluid);
-           },
-           [m] { return m->last_stats().clamped; },
-           "step,time_s,cg_iterations,cg_converged,cg_relative_residual,max_speed,fluid,removed,clamped,emitted,drained"};
+           [m] { return detail::concat("CG ", m->last_stats().cg_iterations, " it, "); },
+           "cg_iterations,cg_converged,cg_relative_residual,"};
   }
   const HostParticles initial = build_particles(scene);  // the boundary the file stores
   std::unique_ptr<TrajectoryWriter> writer;
@@ -354,13 +354,13 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     const TrajectoryWriterOptions wopt = writer_options(o, scene);
     if (resumed) {
       writer = std::make_unique<TrajectoryWriter>(TrajectoryWriter::reopen(out, resumed->state.step, wopt));
-      log = continue_log(log_path, resumed->state.step, run.log_header.c_str());
+      log = continue_log(log_path, resumed->state.step, run.log_header().c_str());
     } else {
       writer = std::make_unique<TrajectoryWriter>(out, meta, initial, wopt);
       std::error_code ec;
       std::filesystem::remove(files.checkpoint, ec);  // it belonged to the trajectory just replaced
       log = open_output(log_path, "the step log");
-      std::fprintf(log.get(), "%s\n", run.log_header.c_str());
+      std::fprintf(log.get(), "%s\n", run.log_header().c_str());
     }
   });
   std::int64_t checkpointed = resumed ? resumed->state.step : -1;
@@ -409,7 +409,7 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
       run.step();
       const std::int64_t step = run.steps_taken();
       if (comm.rank() == 0) std::fprintf(log.get(), "%s\n", run.log_row().c_str());
-      if (const std::uint64_t c = run.clamped(); c > 0) {
+      if (const std::uint64_t c = run.stats().clamped; c > 0) {
         if (clamped == 0 && comm.rank() == 0)
           std::fprintf(stderr, "\nfgn simulate: guard: step %lld left %llu particles faster than solver.max_speed = %g m/s;"
                                " slowed to it (counted in the step log's clamped column)\n",
@@ -421,7 +421,7 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
       const bool stop = comm.max(interrupted ? 1.0 : 0.0) > 0;
       if (step % scene.output.every == 0 || step == scene.run.steps || stop) frame();
       if (o.checkpoint_every > 0 && (step % o.checkpoint_every == 0 || step == scene.run.steps || stop)) save_checkpoint();
-      progress.update(step, detail::concat("t=", run.time(), " s, ", run.detail()));
+      progress.update(step, detail::concat("t=", run.time(), " s, ", run.progress_detail()));
       if (stop) {
         progress.finish();
         if (comm.rank() == 0) std::fprintf(stderr, "fgn simulate: interrupted at step %lld\n", static_cast<long long>(step));

@@ -56,6 +56,17 @@ class Environment {
 // The coordinate of x along axis 0, 1 or 2 (x, y, z): where a slab along that axis holds it.
 inline float axis_coordinate(Vec3 x, int axis) { return axis == 0 ? x.x : axis == 1 ? x.y : x.z; }
 
+// What a distributed step reports of the fluid (the MPS solver's stats add the pressure solve's).
+struct StepStats {
+  std::int64_t step = 0;
+  float max_speed = 0;          // over every rank's fluid
+  std::uint64_t fluid = 0;      // every rank's
+  std::uint64_t removed = 0;    // left the domain or drained, every rank's
+  std::uint64_t drained = 0;    // of the removed, those taken out by sinks
+  std::uint64_t emitted = 0;    // let in by emitters since the start
+  std::uint64_t clamped = 0;    // guard mode: particles slowed to solver.max_speed after this step
+};
+
 // One particle as it travels between ranks.
 struct Particle {
   Vec3 x, u;

@@ -29,15 +29,7 @@ namespace fgn {
 // architecture), plus a step's travel. Models with other layer counts or radii get their own chain.
 float distributed_fgn_ghost_width_l0(const nn::FgnModel& model, float re_n_l0);
 
-struct DistributedFgnStats {
-  std::int64_t step = 0;
-  float max_speed = 0;          // over every rank's fluid
-  std::uint64_t fluid = 0;      // every rank's
-  std::uint64_t removed = 0;    // left the domain or drained, every rank's
-  std::uint64_t drained = 0;    // of the removed, those taken out by sinks
-  std::uint64_t emitted = 0;    // let in by emitters since the start
-  std::uint64_t clamped = 0;    // guard mode: particles slowed to solver.max_speed after this step
-};
+using DistributedFgnStats = dist::StepStats;
 
 class DistributedFgnSolver {
  public:

@@ -26,17 +26,10 @@ namespace fgn {
 // plus a step's travel.
 inline constexpr float distributed_ghost_width_l0 = 11.5f;
 
-struct DistributedMpsStats {
-  std::int64_t step = 0;
+struct DistributedMpsStats : dist::StepStats {
   int cg_iterations = 0;
   bool cg_converged = true;
   double cg_relative_residual = 0;
-  float max_speed = 0;          // over every rank's fluid
-  std::uint64_t fluid = 0;      // every rank's
-  std::uint64_t removed = 0;    // left the domain or drained, every rank's
-  std::uint64_t drained = 0;    // of the removed, those taken out by sinks
-  std::uint64_t emitted = 0;    // let in by emitters since the start
-  std::uint64_t clamped = 0;    // guard mode: particles slowed to solver.max_speed after this step
 };
 
 class DistributedMpsSolver {

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <optional>
 #include <random>
 #include <vector>
 
@@ -331,6 +332,31 @@ TEST(DistributedEmitters, LetInAsTheSingleRankSolvers) {
 
 // Guard mode: a run faster than solver.max_speed goes on with the runaway particles slowed to it,
 // as in the single-rank run; without the guard the same step stops every rank.
+template <class Single, class Multi>
+void expect_guarded_alike(const Communicator& comm, Single& single, Multi& multi, Multi& strict,
+                          const HostParticles& initial, std::optional<float> speed_bound) {
+  single.set_guard(true);
+  multi.set_guard(true);
+  std::uint64_t clamped_single = 0, clamped_multi = 0;
+  for (int k = 0; k < 60; ++k) {
+    single.step();
+    multi.step();
+    clamped_single += single.last_stats().clamped;
+    clamped_multi += multi.last_stats().clamped;
+    if (speed_bound) {
+      EXPECT_LE(multi.last_stats().max_speed, *speed_bound);
+    }
+  }
+  EXPECT_GT(clamped_multi, 0u);
+  EXPECT_NEAR(static_cast<double>(clamped_multi), static_cast<double>(clamped_single), 0.02 * clamped_single + 2);
+  const Gap g = run_both(comm, single, multi, initial, 0);
+  if (g.root) {
+    EXPECT_LT(g.x, 1e-4) << comm.size() << " ranks";
+  }
+  EXPECT_THROW(
+      for (int k = 0; k < 60; ++k) strict.step(), SimulationError);
+}
+
 TEST(DistributedGuard, SlowsRunawayParticlesAsTheSingleRankSolvers) {
   const Communicator comm = Communicator::world();
   Scene scene = parse_scene(dam_json, "dam.json");
@@ -339,49 +365,15 @@ TEST(DistributedGuard, SlowsRunawayParticlesAsTheSingleRankSolvers) {
   Context ctx(Backend::cpu);
   {
     MpsSolver single(ctx, scene, initial);
-    single.set_guard(true);
-    DistributedMpsSolver multi(comm, scene, 0, 25);
-    multi.set_guard(true);
-    std::uint64_t clamped_single = 0, clamped_multi = 0;
-    for (int k = 0; k < 60; ++k) {
-      single.step();
-      multi.step();
-      clamped_single += single.last_stats().clamped;
-      clamped_multi += multi.last_stats().clamped;
-      EXPECT_LE(multi.last_stats().max_speed, 2.f);
-    }
-    EXPECT_GT(clamped_multi, 0u);
-    EXPECT_NEAR(static_cast<double>(clamped_multi), static_cast<double>(clamped_single), 0.02 * clamped_single + 2);
-    const Gap g = run_both(comm, single, multi, initial, 0);
-    if (g.root) {
-    EXPECT_LT(g.x, 1e-4) << comm.size() << " ranks";
-  }
-    DistributedMpsSolver strict(comm, scene, 0, 25);
-    EXPECT_THROW(
-        for (int k = 0; k < 60; ++k) strict.step(), SimulationError);
+    DistributedMpsSolver multi(comm, scene, 0, 25), strict(comm, scene, 0, 25);
+    expect_guarded_alike(comm, single, multi, strict, initial, 2.f);
   }
   const std::string path = std::string(FGN_SOURCE_DIR) + "/models/fgn_default.h5";
   const nn::FgnModel model = nn::load_model(path);
   FgnSolver single(ctx, scene, initial, model, path);
-  single.set_guard(true);
-  DistributedFgnSolver multi(comm, scene, model, path, Backend::cpu, 0, 25);
-  multi.set_guard(true);
-  std::uint64_t clamped_single = 0, clamped_multi = 0;
-  for (int k = 0; k < 60; ++k) {
-    single.step();
-    multi.step();
-    clamped_single += single.last_stats().clamped;
-    clamped_multi += multi.last_stats().clamped;
-  }
-  EXPECT_GT(clamped_multi, 0u);
-  EXPECT_NEAR(static_cast<double>(clamped_multi), static_cast<double>(clamped_single), 0.02 * clamped_single + 2);
-  const Gap g = run_both(comm, single, multi, initial, 0);
-  if (g.root) {
-    EXPECT_LT(g.x, 1e-4) << comm.size() << " ranks";
-  }
-  DistributedFgnSolver strict(comm, scene, model, path, Backend::cpu, 0, 25);
-  EXPECT_THROW(
-      for (int k = 0; k < 60; ++k) strict.step(), SimulationError);
+  DistributedFgnSolver multi(comm, scene, model, path, Backend::cpu, 0, 25),
+      strict(comm, scene, model, path, Backend::cpu, 0, 25);
+  expect_guarded_alike(comm, single, multi, strict, initial, std::nullopt);
 }
 
 // Each rank's step on the GPU (ranks sharing one card): the same run as the CPU's.

@@ -1,0 +1,16 @@
+// The CUDA launchers of the MPS step's operations (include/fgn/detail/mps_ops.hpp), declared for the
+// host files that run them with detail::parallel_for (defined in cuda/mps_cuda.cu). Private to host/.
+#pragma once
+
+#include "fgn/detail/mps_ops.hpp"
+#include "fgn/detail/parallel.hpp"
+
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ViscosityOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::AdvectOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::CollisionOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyCollisionOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::DensityDivergenceOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::InitialGuessOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ScatterPressureOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::PressureGradientOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::mps::ApplyPressureOp)
