@@ -34,6 +34,8 @@ struct DistributedFgnSolver::Impl {
   int rebalance_every;
   std::unique_ptr<RankShare> share;
   Context ctx;
+  Context host{Backend::cpu};
+  std::unique_ptr<MovingBoundary> moving;  // of the whole boundary (RankShare::boundary_all)
   std::unique_ptr<FgnSolver> solver;  // the single-rank step on this rank's share, kept between steps
   std::int64_t steps = 0;
   std::unique_ptr<DistributedBookkeeping> book;
@@ -42,7 +44,6 @@ struct DistributedFgnSolver::Impl {
   Impl(const dist::Communicator& cm, const Scene& s, const nn::FgnModel& m, const std::string& path, Backend backend,
        int axis, int every, const SolverState* saved)
       : comm(cm), scene(s), model(m), model_path(path), rebalance_every(every), ctx(backend) {
-    FGN_EXPECTS(!has_moving_boundaries(s), s.name, ": the distributed FGN solver has no moving boundaries yet");
     nn::check_model_for_scene(model, model_path, scene);
     const float width = distributed_fgn_ghost_width_l0(model, s.solver.mps.re_number_density) * s.physics.l0;
     // Every rank's local run works on the whole run's domain.
@@ -63,8 +64,13 @@ struct DistributedFgnSolver::Impl {
     local_scene.sinks.clear();
     local_scene.emitters.clear();
     local_scene.solver.max_speed = INFINITY;
+    moving = std::make_unique<MovingBoundary>(host, s, share->boundary_all.size());
+    place_boundary();
     book->count(stats, *share, steps, StepHealth{});
   }
+
+  // The whole boundary at the run's time (moving bodies placed there), this rank's share selected.
+  void place_boundary() { share->place_boundary(host, *moving, static_cast<double>(steps) * scene.physics.dt); }
 
   void step() {
     book->remove_due(*share, steps, *scene.domain);
@@ -74,7 +80,7 @@ struct DistributedFgnSolver::Impl {
     const std::vector<dist::Particle> ghosts = dist::gather_ghosts(comm, share->slabs, owned, share->ghost_width);
     HostParticles local;
     for (std::uint32_t i : share->boundary_local)
-      local.push_back(share->boundary_all.position[i], Vec3{}, share->boundary_all.kind[i]);
+      local.push_back(share->boundary_all.position[i], share->boundary_all.velocity[i], share->boundary_all.kind[i]);
     const std::size_t nb = local.size(), nf_own = owned.size();
     for (const dist::Particle& q : owned) local.push_back(q.x, q.u, ParticleKind::fluid);
     for (const dist::Particle& q : ghosts) local.push_back(q.x, q.u, ParticleKind::fluid);
@@ -84,11 +90,13 @@ struct DistributedFgnSolver::Impl {
     std::string failure;
     try {
       // As a fresh solver each step (step count 0: reordered by cell, nothing removed: the removal
-      // is this class's own), without building one.
+      // is this class's own), without building one; its boundary is this rank's share, and its
+      // clock the run's.
+      const BoundaryShare bs{{share->boundary_local.data(), share->boundary_local.size()}, steps};
       if (solver) {
-        solver->reset_particles(local, 0);
+        solver->reset_particles(local, 0, &bs);
       } else {
-        solver = std::make_unique<FgnSolver>(ctx, local_scene, local, model, model_path, &lattice);
+        solver = std::make_unique<FgnSolver>(ctx, local_scene, local, model, model_path, &lattice, &bs);
       }
       solver->step();
       const ParticleSet& ps = solver->particles();
@@ -121,6 +129,7 @@ struct DistributedFgnSolver::Impl {
     owned = std::move(next);
     dist::migrate(comm, share->slabs, owned);
     steps += 1;
+    place_boundary();
     book->count(stats, *share, steps, health);
   }
 };
@@ -143,6 +152,7 @@ std::int64_t DistributedFgnSolver::steps_taken() const { return impl_->steps; }
 double DistributedFgnSolver::time() const { return static_cast<double>(impl_->steps) * impl_->scene.physics.dt; }
 const DistributedFgnStats& DistributedFgnSolver::last_stats() const { return impl_->stats; }
 const std::vector<dist::Particle>& DistributedFgnSolver::owned() const { return impl_->share->owned; }
+const HostParticles& DistributedFgnSolver::boundary() const { return impl_->share->boundary_all; }
 std::vector<dist::Particle> DistributedFgnSolver::gather_fluid() const { return impl_->share->gather_all(); }
 
 }  // namespace fgn

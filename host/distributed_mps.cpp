@@ -61,6 +61,7 @@ struct DistributedMpsSolver::Impl {
   int rebalance_every;
   std::unique_ptr<RankShare> share;
   Context ctx{Backend::cpu};
+  std::unique_ptr<MovingBoundary> moving;
   CellGrid boundary_grid{MemorySpace::host}, fluid_grid{MemorySpace::host};
   NeighborList list_n{MemorySpace::host}, list_star{MemorySpace::host};
   std::vector<Vec3> x, u, accel, dv;
@@ -75,7 +76,6 @@ struct DistributedMpsSolver::Impl {
 
   Impl(const dist::Communicator& cm, const Scene& s, int axis, int every, const SolverState* saved)
       : comm(cm), scene(s), settings(s.solver.mps), rebalance_every(every) {
-    FGN_EXPECTS(!has_moving_boundaries(s), s.name, ": the distributed MPS solver has no moving boundaries yet");
     const float width = distributed_ghost_width_l0 * s.physics.l0;
     if (saved) {
       lattice = saved->lattice;
@@ -91,11 +91,18 @@ struct DistributedMpsSolver::Impl {
       book = std::make_unique<DistributedBookkeeping>(s, 0, 0, &initial);
     }
     c = detail::mps::make_coefficients(s, lattice);
+    moving = std::make_unique<MovingBoundary>(ctx, s, share->boundary_all.size());
     const GridSpec spec = make_grid(domain.min, domain.max, c.re_lap);
     boundary_grid.set_spec(spec);
     fluid_grid.set_spec(spec);
-    bin_boundary();
+    place_boundary(steps);
     book->count(stats, *share, steps, StepHealth{});
+  }
+
+  // The boundary at step k's time (moving bodies placed there; every rank its share), binned.
+  void place_boundary(std::int64_t k) {
+    share->place_boundary(ctx, *moving, static_cast<double>(k) * c.dt);
+    bin_boundary();
   }
 
   void bin_boundary() {
@@ -224,6 +231,7 @@ struct DistributedMpsSolver::Impl {
       bin_boundary();
     }
     book->emit_due(*share, steps);
+    if (moving->active()) place_boundary(steps);
     std::vector<dist::Particle>& owned = share->owned;
     const std::vector<std::uint32_t>& boundary_local = share->boundary_local;
     const HostParticles& boundary_all = share->boundary_all;
@@ -247,7 +255,7 @@ struct DistributedMpsSolver::Impl {
     for (std::uint32_t k = 0; k < nb; ++k) {
       const std::uint32_t i = boundary_local[k];
       x[k] = boundary_all.position[i];
-      u[k] = Vec3{};
+      u[k] = boundary_all.velocity[i];
       kind[k] = boundary_all.kind[i];
       p[k] = boundary_pressure[k];
       nden[k] = 0.f;
@@ -272,6 +280,15 @@ struct DistributedMpsSolver::Impl {
     const detail::mps::NeighborRows rows_n{list_n.offsets().data(), list_n.indices().data()};
     detail::parallel_for(ctx, nf, detail::mps::ViscosityOp{c, x.data(), u.data(), rows_n, nb, accel.data()});
     detail::parallel_for(ctx, nf, detail::mps::AdvectOp{c.dt, x.data(), u.data(), accel.data(), nb});
+    if (moving->active()) {  // the walls to t^{n+1} for everything at x* (this step's share of them)
+      moving->place(ctx, share->boundary_all.position.data(), share->boundary_all.velocity.data(),
+                    static_cast<double>(steps + 1) * c.dt);
+      for (std::uint32_t k = 0; k < nb; ++k) {
+        x[k] = boundary_all.position[boundary_local[k]];
+        u[k] = boundary_all.velocity[boundary_local[k]];
+      }
+      boundary_grid.bin_async(ctx, {x.data(), nb}, 0);
+    }
 
     // Step 2: neighbours at x*, collision.
     fluid_grid.bin_async(ctx, fluid_x, nb);
@@ -332,6 +349,7 @@ struct DistributedMpsSolver::Impl {
     const double max_speed = health.max_speed;
     if (!health.ok) {
       owned = before;
+      if (moving->active()) place_boundary(steps);  // back with the restored fluid
       throw SimulationError(detail::concat("distributed MPS step ", steps + 1, ": ",
                                            std::isfinite(max_speed) ? "a particle reached " : "a non-finite state (",
                                            max_speed, std::isfinite(max_speed) ? " m/s, above solver.max_speed" : ")"),
@@ -365,6 +383,7 @@ const DistributedMpsStats& DistributedMpsSolver::last_stats() const { return imp
 const LatticeConstants& DistributedMpsSolver::lattice() const { return impl_->lattice; }
 const dist::SlabDecomposition& DistributedMpsSolver::slabs() const { return impl_->share->slabs; }
 const std::vector<dist::Particle>& DistributedMpsSolver::owned() const { return impl_->share->owned; }
+const HostParticles& DistributedMpsSolver::boundary() const { return impl_->share->boundary_all; }
 std::vector<dist::Particle> DistributedMpsSolver::gather_fluid() const { return impl_->share->gather_all(); }
 
 }  // namespace fgn

@@ -27,7 +27,7 @@ RankShare::RankShare(const dist::Communicator& c, const SolverState& st, int ax,
   for (std::size_t i = 0; i < nb; ++i) {
     FGN_EXPECTS(st.id[i] == i, "distributed run: the saved state's boundary particle ", i, " has id ", st.id[i],
                 " (boundary ids are their indices)");
-    boundary_all.push_back(h.position[i], Vec3{}, h.kind[i]);
+    boundary_all.push_back(h.position[i], h.velocity[i], h.kind[i]);
   }
   for (std::size_t i = nb; i < h.size(); ++i)
     if (static_cast<int>((i - nb) % static_cast<std::size_t>(comm.size())) == comm.rank())
@@ -47,7 +47,7 @@ SolverState RankShare::state(std::int64_t step, std::size_t removed, const Latti
   st.domain = domain;
   if (comm.rank() != 0) return st;
   for (std::size_t i = 0; i < boundary_all.size(); ++i) {
-    st.particles.push_back(boundary_all.position[i], Vec3{}, boundary_all.kind[i]);
+    st.particles.push_back(boundary_all.position[i], boundary_all.velocity[i], boundary_all.kind[i]);
     st.pressure.push_back(0.f);  // a wall's pressure is rebuilt by the first step
     st.number_density.push_back(0.f);
     st.id.push_back(static_cast<std::uint32_t>(i));
@@ -67,6 +67,16 @@ void RankShare::rebalance() {
   for (const dist::Particle& q : owned) xs.push_back(q.x);
   slabs = dist::SlabDecomposition::balanced(comm, {xs.data(), xs.size()}, axis);
   dist::migrate(comm, slabs, owned);
+  select_boundary();
+}
+
+void RankShare::place_boundary(Context& host, const MovingBoundary& moving, double t) {
+  if (!moving.active()) return;
+  moving.place(host, boundary_all.position.data(), boundary_all.velocity.data(), t);
+  select_boundary();
+}
+
+void RankShare::select_boundary() {
   const float lo = slabs.lo(comm.rank()) - ghost_width, hi = slabs.hi(comm.rank()) + ghost_width;
   std::vector<float> old_pressure(boundary_all.size(), 0.f);
   for (std::size_t k = 0; k < boundary_local.size(); ++k) old_pressure[boundary_local[k]] = boundary_pressure[k];

@@ -12,6 +12,7 @@
 #include "fgn/scene.hpp"
 #include "fgn/solver_state.hpp"
 #include "emitter_schedule.hpp"
+#include "moving_boundary.hpp"
 
 namespace fgn {
 
@@ -29,6 +30,11 @@ class RankShare {
 
   // Slabs on the present distribution, the particles to their owners, this rank's boundary (collective).
   void rebalance();
+  // This rank's boundary: the particles of boundary_all within its slab grown by the ghost width,
+  // their pressures kept (after the slabs changed or the boundary moved).
+  void select_boundary();
+  // Moving boundaries: every rank places the whole boundary at time t (s) and selects its share again.
+  void place_boundary(Context& host, const MovingBoundary& moving, double t);
   // Removes this rank's fluid outside the closed box `domain` or inside one of the sinks (as
   // FluidBookkeeping does every removal_every steps); returns how many every rank removed, and of
   // those how many in sinks (collective).
@@ -48,7 +54,8 @@ class RankShare {
   float ghost_width;
   dist::SlabDecomposition slabs;
   std::vector<dist::Particle> owned;
-  HostParticles boundary_all;                 // the scene's wall and dummy particles; id = index
+  HostParticles boundary_all;                 // the scene's wall and dummy particles (id = index), with
+                                              // the velocities of moving bodies
   std::vector<std::uint32_t> boundary_local;  // this rank's: indices into boundary_all, dummy first
   std::vector<float> boundary_pressure;       // per local boundary particle
   std::uint32_t nd_local = 0;                 // dummy particles among them

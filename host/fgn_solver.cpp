@@ -87,12 +87,15 @@ struct FgnSolver::Impl {
   Buffer<std::uint8_t> carry;
   FluidBookkeeping book;
   MovingBoundary moving;
+  std::unique_ptr<BoundaryBodies> bodies;  // the scene's, for a share of its moving boundary
+  std::int64_t clock = 0;                  // the run's step at this solver's step 0
   std::int64_t steps = 0;
   FgnStepStats stats;
   std::unique_ptr<StageTimer> timer;
 
   Impl(Context& context, const Scene& s, ParticleSet particles, const nn::FgnModel& model,
-       const LatticeConstants& lat, const Aabb& dom, std::int64_t start_step, std::size_t removed)
+       const LatticeConstants& lat, const Aabb& dom, std::int64_t start_step, std::size_t removed,
+       const BoundaryShare* share = nullptr)
       : ctx(context),
         scene(s),
         lattice(lat),
@@ -118,8 +121,9 @@ struct FgnSolver::Impl {
         divergence(context.space()),
         carry(context.space()),
         book(context, ps),
-        moving(context, s, ps),
+        moving(share ? MovingBoundary(context) : MovingBoundary(context, s, ps)),
         steps(start_step) {
+    if (share) share_boundary(*share);
     book.set_removed(removed);
     book.set_sources(scene, start_step);
     stats.step = steps;
@@ -129,9 +133,19 @@ struct FgnSolver::Impl {
     ctx.synchronize();
   }
 
+  // The particles' boundary is `share` of the scene's (MovingBoundary for those particles).
+  void share_boundary(const BoundaryShare& share) {
+    FGN_EXPECTS(share.ids.size() == ps.boundary_count(), "FgnSolver: a boundary share of ", share.ids.size(),
+                " particles for ", ps.boundary_count(), " boundary particles");
+    clock = share.clock_step;
+    if (!has_moving_boundaries(scene)) return;
+    if (!bodies) bodies = std::make_unique<BoundaryBodies>(build_boundary_bodies(scene));
+    moving = MovingBoundary(ctx, scene, *bodies, share.ids);
+  }
+
   // The boundary at step k's time (moving bodies placed there), binned for both searches.
   void place_boundary(std::int64_t k) {
-    moving.place(ctx, ps, static_cast<double>(k) * scene.physics.dt);
+    moving.place(ctx, ps, static_cast<double>(k + clock) * scene.physics.dt);
     const Span<const Vec3> boundary(ps.position.data(), ps.boundary_count());
     builder.set_boundary(ctx, boundary);
     boundary_grid.bin_async(ctx, boundary, 0);
@@ -245,7 +259,7 @@ struct FgnSolver::Impl {
 };
 
 FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& model,
-                     const std::string& model_path, const LatticeConstants* lattice) {
+                     const std::string& model_path, const LatticeConstants* lattice, const BoundaryShare* share) {
   nn::check_model_for_scene(model, model_path, scene);
   require_device_memory(ctx, SolverKind::fgn, scene, initial.counts(), 0);
   impl_ = std::make_unique<Impl>(ctx, scene, ParticleSet(initial, ctx.space()), model,
@@ -253,7 +267,7 @@ FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const HostParticles& init
                                          : initial_lattice_constants(initial, scene.physics.l0,
                                                                      scene.solver.mps.re_number_density,
                                                                      scene.solver.mps.re_laplacian),
-                                 scene_domain(scene, initial), 0, 0);
+                                 scene_domain(scene, initial), 0, 0, share);
 }
 
 FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const SolverState& state, const nn::FgnModel& model,
@@ -271,11 +285,13 @@ SolverState FgnSolver::state() const {
 FgnSolver::~FgnSolver() = default;
 
 void FgnSolver::step() { impl_->step(); }
-void FgnSolver::reset_particles(const HostParticles& particles, std::int64_t steps_taken) {
+void FgnSolver::reset_particles(const HostParticles& particles, std::int64_t steps_taken, const BoundaryShare* share) {
   Impl& m = *impl_;
-  FGN_EXPECTS(!m.moving.active() && m.scene.emitters.empty() && m.scene.sinks.empty(),
-              "FgnSolver::reset_particles: not for scenes with moving boundaries, emitters or sinks");
+  FGN_EXPECTS(m.scene.emitters.empty() && m.scene.sinks.empty() && (share || !m.moving.active()),
+              "FgnSolver::reset_particles: not for scenes with emitters or sinks, nor with moving boundaries without "
+              "a boundary share");
   m.ps = ParticleSet(particles, m.ctx.space());  // the bookkeeping refers to this object
+  if (share) m.share_boundary(*share);
   m.steps = steps_taken;
   m.stats.step = steps_taken;
   m.stats.fluid = m.ps.fluid_count();

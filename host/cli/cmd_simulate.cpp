@@ -285,6 +285,7 @@ struct DistributedRun {
   std::function<std::vector<dist::Particle>()> gather;
   std::function<SolverState()> state;
   std::function<const dist::StepStats&()> stats;
+  std::function<const HostParticles&()> boundary;  // the scene's boundary at the run's time, every rank
   // The solver's own columns of the step log (after step and time, before the fluid's; with their
   // header, which ends in a comma) and of the progress line.
   std::function<std::string()> solver_columns, solver_detail;
@@ -329,7 +330,7 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     run = {[f] { f->step(); }, [f] { return f->steps_taken(); }, [f] { return f->time(); },
            [f] { return f->gather_fluid(); }, [f] { return f->state(); },
            [f]() -> const dist::StepStats& { return f->last_stats(); },
-           [] { return std::string(); }, [] { return std::string(); }, ""};
+           [f]() -> const HostParticles& { return f->boundary(); }, [] { return std::string(); }, [] { return std::string(); }, ""};
   } else {
     mps = resumed ? std::make_unique<DistributedMpsSolver>(comm, scene, resumed->state)
                   : std::make_unique<DistributedMpsSolver>(comm, scene);
@@ -338,6 +339,7 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     run = {[m] { m->step(); }, [m] { return m->steps_taken(); }, [m] { return m->time(); },
            [m] { return m->gather_fluid(); }, [m] { return m->state(); },
            [m]() -> const dist::StepStats& { return m->last_stats(); },
+           [m]() -> const HostParticles& { return m->boundary(); },
            [m] {
              const DistributedMpsStats& st = m->last_stats();
              return detail::concat(st.cg_iterations, ",", st.cg_converged ? 1 : 0, ",", st.cg_relative_residual, ",");
@@ -389,8 +391,10 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
         n.push_back(q.number_density);
         id.push_back(q.id);
       }
+      const std::vector<Vec3>& walls = run.boundary().position;
       writer->write_frame(run.steps_taken(), run.time(), {x.data(), x.size()}, {u.data(), u.size()}, {p.data(), p.size()},
-                          {n.data(), n.size()}, {id.data(), id.size()});
+                          {n.data(), n.size()}, {id.data(), id.size()},
+                          has_moving_boundaries(scene) ? Span<const Vec3>(walls.data(), walls.size()) : Span<const Vec3>());
     });
   };
   if (!o.quiet && comm.rank() == 0)

@@ -59,6 +59,8 @@ class DistributedMpsSolver {
   const std::vector<dist::Particle>& owned() const;
   // Every rank's fluid particles sorted by id, on rank 0 (empty on the others; collective).
   std::vector<dist::Particle> gather_fluid() const;
+  // The scene's wall and dummy particles at the run's time, on every rank (moving bodies placed).
+  const HostParticles& boundary() const;
 
  private:
   struct Impl;

@@ -43,13 +43,23 @@ enum FgnStage : int {
 };
 std::vector<std::string> fgn_stage_names();
 
+// A share of a scene's boundary (one rank's, in a distributed run): boundary particle k of the
+// solver's particles is the scene's boundary particle ids[k] (the order of build_particles), and
+// the solver's step 0 is the run's step `clock_step`, at whose times the moving bodies are placed.
+struct BoundaryShare {
+  Span<const std::uint32_t> ids;
+  std::int64_t clock_step = 0;
+};
+
 class FgnSolver {
  public:
   // The model must hold all three networks, trained at the scene's l0 (fgn::Error otherwise).
   // n0 and λ are taken from `initial`, or from `lattice` when given (a run restarted from a later
   // state keeps the constants of its initial lattice).
+  // `share`: the particles' boundary is that share of the scene's (for moving boundaries).
   FgnSolver(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& model,
-            const std::string& model_path, const LatticeConstants* lattice = nullptr);
+            const std::string& model_path, const LatticeConstants* lattice = nullptr,
+            const BoundaryShare* share = nullptr);
   // Continues a run from a saved state, as MpsSolver's constructor of the same signature.
   FgnSolver(Context& ctx, const Scene& scene, const SolverState& state, const nn::FgnModel& model,
             const std::string& model_path);
@@ -62,8 +72,9 @@ class FgnSolver {
   // The solver as if built again on `particles` (dummy, wall, fluid order; ids become their indices)
   // after `steps_taken` steps, keeping its lattice constants, domain, networks and buffers: a
   // distributed run's next share without building the solver again (the next step then equals a
-  // new solver's bit for bit). Not for scenes with moving boundaries or emitters.
-  void reset_particles(const HostParticles& particles, std::int64_t steps_taken);
+  // new solver's bit for bit). Not for scenes with emitters or sinks; with moving boundaries, only
+  // with the boundary's `share` of the scene's.
+  void reset_particles(const HostParticles& particles, std::int64_t steps_taken, const BoundaryShare* share = nullptr);
 
   const ParticleSet& particles() const;
   std::int64_t steps_taken() const;

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # fgn simulate under mpirun, as a user runs it: 2 ranks give the trajectory of one rank with MPS and
 # with FGN (same frames, the same particles, positions within 10⁻⁵ m), also when stopped at a
-# checkpoint and resumed on 2 ranks or on 1, with a sink and the guard, and with an emitter; bad
+# checkpoint and resumed on 2 ranks or on 1, with a sink and the guard, with an emitter and with
+# moving boundaries; bad
 # input stops every rank with exit status 2 and the message, without hanging.
 #   tests/cli/mpi_simulate.sh FGN_BINARY COMPARE_TOOL MPIEXEC WORK_DIR
 set -euo pipefail
@@ -66,6 +67,26 @@ mpirun_n 2 "$fgn" simulate emit.json --backend cpu --steps 40 --resume emit2.h5 
 "$compare" --by-id 1e-5 emit2.h5 emit1.h5 || fail "the resumed 2-rank run with an emitter differs from the 1-rank run"
 awk -F, 'NR == 1 { for (i = 1; i <= NF; ++i) col[$i] = i; next } { e = $col["emitted"] } END { exit !(e == 144) }' \
   emit2_steps.csv || fail "emit2_steps.csv: the emitted column does not end at 4 layers of 36"
+# Moving boundaries (a shaken tank, an obstacle pushed through the water): 2 ranks give the 1-rank
+# trajectory, the walls' positions in every frame included, also when stopped at a checkpoint and
+# resumed, with both solvers.
+cat > moving.json <<'JSON'
+{"name": "mpi_moving", "physics": {"l0": 0.05, "dt": 0.002},
+ "container": {"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.625],
+               "motion": {"oscillation": {"amplitude": [0.05, 0, 0], "period": 0.4}}},
+ "fluid": [{"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.225], "cut_obstacles": true}],
+ "obstacles": [{"shape": "box", "min": [0.725, 0.075, 0.125], "max": [0.875, 0.175, 0.425],
+                "motion": {"path": [[0, 0, 0, 0], [1, 0.5, 0, 0]]}}],
+ "run": {"steps": 40}, "output": {"every": 10}}
+JSON
+for solver in mps fgn; do
+  "$fgn" simulate moving.json --solver $solver --backend cpu -o moving1_$solver.h5 --quiet
+  mpirun_n 2 "$fgn" simulate moving.json --solver $solver --backend cpu -o moving2_$solver.h5 --steps 20 \
+    --checkpoint-every 10 --quiet
+  mpirun_n 2 "$fgn" simulate moving.json --solver $solver --backend cpu --steps 40 --resume moving2_$solver.h5 --quiet
+  "$compare" --by-id 1e-5 moving2_$solver.h5 moving1_$solver.h5 ||
+    fail "the resumed 2-rank $solver run with moving boundaries differs from the 1-rank run"
+done
 
 expect_error() {  # expect_error PATTERN COMMAND...
   local pattern=$1

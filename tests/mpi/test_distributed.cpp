@@ -330,6 +330,59 @@ TEST(DistributedEmitters, LetInAsTheSingleRankSolvers) {
   }
 }
 
+// A long tank shaken along the slab axis with an obstacle pushed through the water across the
+// slabs of 2 and 4 ranks: the walls cross the cuts every step.
+const char* moving_json = R"({"physics": {"l0": 0.05, "dt": 0.002},
+  "container": {"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.625],
+                "motion": {"oscillation": {"amplitude": [0.05, 0, 0], "period": 0.4}}},
+  "fluid": [{"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.225], "cut_obstacles": true}],
+  "obstacles": [{"shape": "box", "min": [0.725, 0.075, 0.125], "max": [0.875, 0.175, 0.425],
+                 "motion": {"path": [[0, 0, 0, 0], [1, 0.5, 0, 0]]}}]})";
+
+// How far a distributed run's boundary (positions and velocities) is from the single-rank solver's.
+template <class Single, class Multi>
+double boundary_gap(const Single& single, const Multi& multi) {
+  const HostParticles h = single.particles().to_host();
+  const HostParticles& b = multi.boundary();
+  EXPECT_EQ(b.size(), h.counts().boundary());
+  double gap = 0;
+  for (std::size_t i = 0; i < std::min(b.size(), h.size()); ++i)
+    gap = std::max(gap, static_cast<double>(norm(b.position[i] - h.position[i]) + norm(b.velocity[i] - h.velocity[i])));
+  return gap;
+}
+
+// Both solvers: the walls where the single-rank solver puts them (the same operation at the same
+// times), the fluid as in the single-rank run. (Resuming such a run: tests/cli/mpi_simulate.sh.)
+TEST(DistributedMovingBoundaries, MoveAsInTheSingleRankSolvers) {
+  const Communicator comm = Communicator::world();
+  const Scene scene = parse_scene(moving_json, "moving.json");
+  ASSERT_TRUE(has_moving_boundaries(scene));
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cpu);
+  {
+    MpsSolver single(ctx, scene, initial);
+    DistributedMpsSolver multi(comm, scene, 0, 25);
+    const Gap g = run_both(comm, single, multi, initial, 60);
+    EXPECT_EQ(boundary_gap(single, multi), 0.0);
+    if (g.root) {
+      EXPECT_LT(g.x, 1e-5) << comm.size() << " ranks";
+      EXPECT_GT(g.moved, 0.01);
+      std::printf("distributed MPS, moving boundaries, on %d ranks after 60 steps: max |dx| %.3g m\n", comm.size(), g.x);
+    }
+  }
+  const std::string path = std::string(FGN_SOURCE_DIR) + "/models/fgn_default.h5";
+  const nn::FgnModel model = nn::load_model(path);
+  FgnSolver single(ctx, scene, initial, model, path);
+  DistributedFgnSolver multi(comm, scene, model, path, Backend::cpu, 0, 25);
+  const Gap g = run_both(comm, single, multi, initial, 40);
+  EXPECT_EQ(boundary_gap(single, multi), 0.0);
+  if (g.root) {
+    EXPECT_LT(g.x, 1e-5) << comm.size() << " ranks";
+    EXPECT_GT(g.moved, 0.005);
+    std::printf("distributed FGN, moving boundaries, on %d ranks after 40 steps: max |dx| %.3g m\n", comm.size(), g.x);
+  }
+}
+
 // Guard mode: a run faster than solver.max_speed goes on with the runaway particles slowed to it,
 // as in the single-rank run; without the guard the same step stops every rank.
 template <class Single, class Multi>

@@ -6,7 +6,8 @@
 //       densities, ids, a moving boundary's positions); otherwise exit 1 with the first difference on
 //       stderr (2 for bad usage or an unreadable file).
 //   fgn_test_trajectory_compare --by-id TOLERANCE RUN.h5 REFERENCE.h5
-//       The same frames with the same particle ids (in any order), positions within TOLERANCE m.
+//       The same frames with the same particle ids (in any order), positions within TOLERANCE m, and
+//       a moving boundary's positions equal byte for byte.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -56,6 +57,11 @@ int compare_by_id(const fgn::TrajectoryReader& run, const fgn::TrajectoryReader&
     }
     if (worst > tolerance) {
       std::fprintf(stderr, "frame %zu: positions differ by %g m, more than %g\n", k, worst, tolerance);
+      return 1;
+    }
+    if (!same_bytes(a.boundary_position, b.boundary_position)) {
+      std::fprintf(stderr, "frame %zu: the boundary positions differ (%zu and %zu particles)\n", k,
+                   a.boundary_position.size(), b.boundary_position.size());
       return 1;
     }
   }
