@@ -74,7 +74,7 @@ struct DistributedFgnSolver::Impl {
 
   void step() {
     book->remove_due(*share, steps, *scene.domain);
-    if (rebalance_every > 0 && steps > 0 && steps % rebalance_every == 0) share->rebalance();
+    share->rebalance_when_due(steps, rebalance_every);
     book->emit_due(*share, steps);
     std::vector<dist::Particle>& owned = share->owned;
     const std::vector<dist::Particle> ghosts = dist::gather_ghosts(comm, share->slabs, owned, share->ghost_width);

@@ -226,10 +226,7 @@ struct DistributedMpsSolver::Impl {
 
   void step() {
     book->remove_due(*share, steps, domain);
-    if (rebalance_every > 0 && steps > 0 && steps % rebalance_every == 0) {
-      share->rebalance();
-      bin_boundary();
-    }
+    if (share->rebalance_when_due(steps, rebalance_every)) bin_boundary();
     book->emit_due(*share, steps);
     if (moving->active()) place_boundary(steps);
     std::vector<dist::Particle>& owned = share->owned;

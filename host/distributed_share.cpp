@@ -61,7 +61,22 @@ SolverState RankShare::state(std::int64_t step, std::size_t removed, const Latti
   return st;
 }
 
+bool RankShare::rebalance_when_due(std::int64_t steps, int every) {
+  bool due = every > 0 && steps > 0 && steps % every == 0;
+  if (!due && steps - last_rebalance >= drift_spacing && comm.size() > 1) {
+    const auto mine = static_cast<std::uint64_t>(owned.size());
+    const double largest = comm.max(static_cast<double>(mine));
+    const double mean = static_cast<double>(comm.sum(mine)) / comm.size();
+    due = largest > drift_imbalance * mean;
+  }
+  if (!due) return false;
+  rebalance();
+  last_rebalance = steps;
+  return true;
+}
+
 void RankShare::rebalance() {
+  ++rebalances;
   std::vector<Vec3> xs;
   xs.reserve(owned.size());
   for (const dist::Particle& q : owned) xs.push_back(q.x);
@@ -176,6 +191,7 @@ void DistributedBookkeeping::count(dist::StepStats& st, const RankShare& share, 
   st.drained = drained_;
   st.emitted = emitters_ ? emitters_->emitted() : 0;
   st.clamped = health.clamped;
+  st.rebalances = share.rebalances;
 }
 
 StepHealth step_health(const dist::Communicator& comm, std::vector<dist::Particle>& fluid, float limit, bool guard,

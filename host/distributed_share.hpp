@@ -30,6 +30,12 @@ class RankShare {
 
   // Slabs on the present distribution, the particles to their owners, this rank's boundary (collective).
   void rebalance();
+  // Before step `steps`: rebalances every `every` steps (0: never on that schedule) and, at most
+  // every drift_spacing steps, whenever the largest rank's fluid exceeds the mean share by the
+  // factor drift_imbalance (collective: two reductions of one number). True when it rebalanced.
+  bool rebalance_when_due(std::int64_t steps, int every);
+  static constexpr double drift_imbalance = 1.2;
+  static constexpr std::int64_t drift_spacing = 10;
   // This rank's boundary: the particles of boundary_all within its slab grown by the ghost width,
   // their pressures kept (after the slabs changed or the boundary moved).
   void select_boundary();
@@ -59,6 +65,8 @@ class RankShare {
   std::vector<std::uint32_t> boundary_local;  // this rank's: indices into boundary_all, dummy first
   std::vector<float> boundary_pressure;       // per local boundary particle
   std::uint32_t nd_local = 0;                 // dummy particles among them
+  std::uint64_t rebalances = 0;               // since this share was made, the first included
+  std::int64_t last_rebalance = 0;            // the step before which the last one ran
 };
 
 // The health of a distributed step, as FluidBookkeeping::check over every rank's fluid (collective):

@@ -291,11 +291,13 @@ struct DistributedRun {
   std::function<std::string()> solver_columns, solver_detail;
   std::string solver_header;
 
-  std::string log_header() const { return "step,time_s," + solver_header + "max_speed,fluid,removed,clamped,emitted,drained"; }
+  std::string log_header() const {
+    return "step,time_s," + solver_header + "max_speed,fluid,removed,clamped,emitted,drained,rebalances";
+  }
   std::string log_row() const {
     const dist::StepStats& st = stats();
     return detail::concat(st.step, ",", time(), ",", solver_columns(), st.max_speed, ",", st.fluid, ",", st.removed, ",",
-                          st.clamped, ",", st.emitted, ",", st.drained);
+                          st.clamped, ",", st.emitted, ",", st.drained, ",", st.rebalances);
   }
   std::string progress_detail() const {
     return detail::concat(solver_detail(), "max|u| ", stats().max_speed, " m/s, fluid ", stats().fluid);

@@ -65,6 +65,7 @@ struct StepStats {
   std::uint64_t drained = 0;    // of the removed, those taken out by sinks
   std::uint64_t emitted = 0;    // let in by emitters since the start
   std::uint64_t clamped = 0;    // guard mode: particles slowed to solver.max_speed after this step
+  std::uint64_t rebalances = 0; // of the slabs, since the solver was made (its first included)
 };
 
 // One particle as it travels between ranks.

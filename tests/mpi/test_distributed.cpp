@@ -245,6 +245,40 @@ TEST(DistributedMps, EqualsTheSingleRankSolver) {
   std::printf("distributed MPS on %d ranks after 60 steps: max |dx| %.3g m, max |du| %.3g m/s\n", comm.size(), g.x, g.u);
 }
 
+// Without a rebalancing schedule the slabs follow the collapsing column on drift alone: whenever
+// the largest share passes 1.2 times the mean (checked every 10 steps), and the run still equals
+// the single-rank one (every particle once, the same ones).
+TEST(DistributedMps, RebalancesOnDrift) {
+  const Communicator comm = Communicator::world();
+  const Scene scene = parse_scene(dam_json, "dam.json");
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cpu);
+  MpsSolver single(ctx, scene, initial);
+  DistributedMpsSolver multi(comm, scene, 0, 0);
+  EXPECT_EQ(multi.last_stats().rebalances, 1u);  // the first share
+  double worst = 0;
+  for (int k = 0; k < 150; ++k) {
+    const Gap g = run_both(comm, single, multi, initial, 1);
+    const auto mine = static_cast<std::uint64_t>(multi.owned().size());
+    const double share = comm.max(static_cast<double>(mine)) / (static_cast<double>(comm.sum(mine)) / comm.size());
+    worst = std::max(worst, share);
+    if (g.root && k < 40) {  // (later the collapse amplifies rounding beyond 1e-5 m on any number of ranks)
+      EXPECT_LT(g.x, 1e-5) << "step " << k + 1;
+    }
+  }
+  // On 2 ranks the shares stay within 5 % (the cut runs through the column, whose halves spread
+  // alike): the first share is the only one. On 4 the front's slab fills up and is cut again.
+  if (comm.size() <= 2) {
+    EXPECT_EQ(multi.last_stats().rebalances, 1u) << comm.size() << " ranks";
+  } else {
+    EXPECT_GT(multi.last_stats().rebalances, 1u) << comm.size() << " ranks";
+  }
+  EXPECT_LT(worst, 1.5) << comm.size() << " ranks";  // 1.2 plus what 10 steps of drift add
+  if (comm.rank() == 0)
+    std::printf("%d ranks: %llu rebalances in 150 steps, largest share %.3f of the mean\n", comm.size(),
+                static_cast<unsigned long long>(multi.last_stats().rebalances), worst);
+}
+
 // The distributed FGN run equals FgnSolver's with the shipped model, particle by particle.
 TEST(DistributedFgn, EqualsTheSingleRankSolver) {
   const Communicator comm = Communicator::world();
