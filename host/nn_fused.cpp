@@ -32,6 +32,7 @@ dc::FusedMlp fused_mlp(const MlpLayout& m, const float* params) {
 // The checks of fused_inference_supported on a layout already made (no allocation: run every step).
 bool supported(const NetworkConfig& c, const NetworkLayout& l) {
   if (c.kind != NetworkConfig::Kind::node || c.latent != dc::fused_latent || c.layers < 1) return false;
+  if (c.message != NetworkConfig::Message::kernel) return false;  // the fused kernels read the graph's weights
   if (c.inputs < 1 || c.inputs > dc::fused_max_inputs || c.outputs < 1 || c.outputs > dc::fused_max_outputs)
     return false;
   if (!one_hidden(l.encoder) || !one_hidden(l.decoder)) return false;

@@ -30,6 +30,7 @@ nlohmann::json config_to_json(const NetworkConfig& c) {
           {"decoder_hidden", c.decoder_hidden},
           {"layers", c.layers},
           {"residual", c.residual},
+          {"message", to_string(c.message)},
           {"activation", "relu"}};
 }
 
@@ -48,6 +49,10 @@ NetworkConfig config_from_json(const nlohmann::json& j, const std::string& where
     c.decoder_hidden = j.at("decoder_hidden").get<std::vector<int>>();
     c.layers = j.at("layers").get<int>();
     c.residual = j.at("residual").get<bool>();
+    const std::string message = j.value("message", std::string("kernel"));  // absent before Table 3's variants
+    FGN_EXPECTS(message == "kernel" || message == "mean", where, ": config.message must be 'kernel' or 'mean', got '",
+                message, "'");
+    c.message = message == "mean" ? NetworkConfig::Message::mean : NetworkConfig::Message::kernel;
     const std::string act = j.value("activation", std::string("relu"));
     FGN_EXPECTS(act == "relu", where, ": config.activation '", act, "' is not supported (relu)");
   } catch (const nlohmann::json::exception& e) {

@@ -280,8 +280,30 @@ std::vector<float> initial_parameters(const NetworkConfig& config, std::uint64_t
   return p;
 }
 
+const char* to_string(NetworkConfig::Message m) { return m == NetworkConfig::Message::mean ? "mean" : "kernel"; }
+
 template <class T>
-NetworkCache<T>::NetworkCache(MemorySpace space) : wsum(space) {}
+NetworkCache<T>::NetworkCache(MemorySpace space) : wsum(space), ones(space) {}
+
+namespace {
+
+// The batch a node network with message `mean` reads: every edge weighs 1 (held in cache.ones).
+template <class T>
+GraphBatch<T> with_message_weights(Context& ctx, const NetworkConfig& c, const GraphBatch<T>& b, NetworkCache<T>& cache) {
+  if (c.kind != NetworkConfig::Kind::node || c.message == NetworkConfig::Message::kernel) return b;
+  const std::uint32_t edges = b.graph.num_edges;
+  if (cache.ones.size() != edges) {
+    cache.ones.resize(edges);
+    const std::vector<T> ones(edges, T(1));
+    cache.ones.copy_from_host(ones.data(), ones.size(), ctx.stream());
+    ctx.synchronize();  // the host vector goes out of scope
+  }
+  GraphBatch<T> out = b;
+  out.edge_weight = cache.ones.data();
+  return out;
+}
+
+}  // namespace
 
 template <class T>
 Network<T>::Network(const NetworkConfig& config, MemorySpace space)
@@ -290,10 +312,11 @@ Network<T>::Network(const NetworkConfig& config, MemorySpace space)
 }
 
 template <class T>
-void Network<T>::forward(Context& ctx, const T* params, const GraphBatch<T>& b, Matrix<T>& out,
+void Network<T>::forward(Context& ctx, const T* params, const GraphBatch<T>& batch, Matrix<T>& out,
                          NetworkCache<T>* cache_ptr) const {
   FGN_EXPECTS(cache_ptr != nullptr, "Network::forward needs a cache (it holds the activations)");
   NetworkCache<T>& cache = *cache_ptr;
+  const GraphBatch<T> b = with_message_weights(ctx, config_, batch, cache);
   Slots<T> slots{cache, space_};
   const GraphView& g = b.graph;
   const auto L = static_cast<std::uint32_t>(config_.latent);
@@ -367,12 +390,13 @@ void Network<T>::forward(Context& ctx, const T* params, const GraphBatch<T>& b, 
 }
 
 template <class T>
-void Network<T>::infer(Context& ctx, const T* params, const GraphBatch<T>& b, Matrix<T>& out,
+void Network<T>::infer(Context& ctx, const T* params, const GraphBatch<T>& batch, Matrix<T>& out,
                        NetworkCache<T>& cache) const {
   if (ctx.is_cuda() || config_.kind != NetworkConfig::Kind::node) {
-    forward(ctx, params, b, out, &cache);
+    forward(ctx, params, batch, out, &cache);
     return;
   }
+  const GraphBatch<T> b = with_message_weights(ctx, config_, batch, cache);
   const GraphView& g = b.graph;
   const std::uint32_t n = g.num_dst;
   FGN_EXPECTS(b.features.cols == static_cast<std::uint32_t>(config_.inputs), "network: ", b.features.cols,
@@ -390,8 +414,9 @@ void Network<T>::infer(Context& ctx, const T* params, const GraphBatch<T>& b, Ma
 }
 
 template <class T>
-void Network<T>::backward(Context& ctx, const T* params, const GraphBatch<T>& b, NetworkCache<T>& cache,
+void Network<T>::backward(Context& ctx, const T* params, const GraphBatch<T>& batch, NetworkCache<T>& cache,
                           MatrixView<const T> dout, T* grad) const {
+  const GraphBatch<T> b = with_message_weights(ctx, config_, batch, cache);
   // The forward's matrices are re-identified by running the same slot sequence; backward's scratch
   // comes after them.
   Slots<T> fwd{cache, space_};

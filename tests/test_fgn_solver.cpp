@@ -56,7 +56,16 @@ TEST(FgnModel, RoundTripsAndRefusesBadFiles) {
     EXPECT_EQ(r.net(role).parameters, m.net(role).parameters);
     EXPECT_EQ(r.net(role).output_std, m.net(role).output_std);
     EXPECT_EQ(r.net(role).config.layers, m.net(role).config.layers);
+    EXPECT_EQ(r.net(role).config.message, nn::NetworkConfig::Message::kernel);
     EXPECT_FLOAT_EQ(r.net(role).cutoff_l0, m.net(role).cutoff_l0);
+  }
+  {  // GraphSAGE's mean aggregator (paper Table 3) is kept by the file.
+    nn::FgnModel mean = m;
+    mean.slot(nn::NetRole::pressure)->config.message = nn::NetworkConfig::Message::mean;
+    const std::string mean_path = temp_path("fgn_model_mean.h5");
+    nn::save_model(mean_path, mean, true);
+    EXPECT_EQ(nn::load_model(mean_path).net(nn::NetRole::pressure).config.message, nn::NetworkConfig::Message::mean);
+    EXPECT_EQ(nn::load_model(mean_path).net(nn::NetRole::advection).config.message, nn::NetworkConfig::Message::kernel);
   }
   EXPECT_THROW(nn::load_model(temp_path("no_such_model.h5")), Error);
   // A truncated copy and a file that is not HDF5.

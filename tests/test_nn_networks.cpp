@@ -129,6 +129,44 @@ TEST(NnNetworks, NodeNetworkGradientsMatchFiniteDifferences) {
   check_gradients(small_config(NetworkConfig::Kind::node, 0, true), 5);  // encoder–decoder only
 }
 
+// GraphSAGE's mean aggregator (paper Table 3): the gradients, and the edges' weights ignored (the
+// output equals the kernel network's on a graph whose weights are all 1).
+TEST(NnNetworks, MeanMessageNetworkGradientsAndWeights) {
+  NetworkConfig c = small_config(NetworkConfig::Kind::node, 2, true);
+  c.message = NetworkConfig::Message::mean;
+  check_gradients(c, 9);
+  TestGraph g = random_graph(23, 4, 10);
+  std::mt19937 rng(11);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  std::vector<double> feat(static_cast<std::size_t>(g.n) * c.inputs);
+  for (double& x : feat) x = nd(rng);
+  const auto pf = initial_parameters(c, 12);
+  const std::vector<double> params(pf.begin(), pf.end());
+  const auto run = [&](const NetworkConfig& config, const std::vector<double>& w) {
+    GraphBatch<double> b;
+    b.graph = g.view();
+    b.edge_weight = w.data();
+    b.features = {feat.data(), g.n, static_cast<std::uint32_t>(c.inputs)};
+    b.output_rows = g.n;
+    Context ctx(Backend::cpu);
+    NetworkCache<double> cache(MemorySpace::host), scratch(MemorySpace::host);
+    Matrix<double> out(MemorySpace::host), inferred(MemorySpace::host);
+    Network<double>(config, MemorySpace::host).forward(ctx, params.data(), b, out, &cache);
+    Network<double>(config, MemorySpace::host).infer(ctx, params.data(), b, inferred, scratch);
+    EXPECT_EQ(std::memcmp(inferred.data(), out.data(), out.size() * sizeof(double)), 0) << "infer and forward";
+    return out.buffer().to_host();
+  };
+  NetworkConfig kernel = c;
+  kernel.message = NetworkConfig::Message::kernel;
+  const std::vector<double> ones(g.weight.size(), 1.0);
+  const std::vector<double> mean_out = run(c, g.weight), kernel_ones = run(kernel, ones), kernel_w = run(kernel, g.weight);
+  ASSERT_EQ(mean_out.size(), kernel_ones.size());
+  EXPECT_EQ(std::memcmp(mean_out.data(), kernel_ones.data(), mean_out.size() * sizeof(double)), 0);
+  double differ = 0;
+  for (std::size_t i = 0; i < mean_out.size(); ++i) differ = std::max(differ, std::abs(mean_out[i] - kernel_w[i]));
+  EXPECT_GT(differ, 1e-6);  // the kernel network does weigh its edges
+}
+
 TEST(NnNetworks, EdgeNetworkGradientsMatchFiniteDifferences) {
   check_gradients(small_config(NetworkConfig::Kind::edge, 1, true), 6);
   check_gradients(small_config(NetworkConfig::Kind::edge, 2, true), 7);  // with a node update
@@ -334,9 +372,11 @@ TEST(NnNetworksCuda, LearnsAKernelWeightedMean) {
 // Forward and backward of both networks, CUDA against CPU (float).
 TEST(NnNetworksCuda, ForwardAndBackwardAgreeWithCpu) {
   FGN_REQUIRE_CUDA();
-  for (auto kind : {NetworkConfig::Kind::node, NetworkConfig::Kind::edge}) {
+  for (int variant = 0; variant < 3; ++variant) {
+    const auto kind = variant == 1 ? NetworkConfig::Kind::edge : NetworkConfig::Kind::node;
     NetworkConfig c = small_config(kind, 2, true);
     c.latent = 32;
+    if (variant == 2) c.message = NetworkConfig::Message::mean;
     const TestGraph g = random_graph(3000, 20, 5);
     const bool node = kind == NetworkConfig::Kind::node;
     const std::size_t rows = node ? g.n : g.src.size();

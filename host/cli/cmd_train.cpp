@@ -25,6 +25,7 @@ struct TrainCommand {
   std::vector<std::string> data;
   std::string out, base, checkpoint, log, backend = "auto";
   int epochs = 10, lr_step = 3, layers = -1, latent = -1;
+  std::string message = "kernel";
   double lr = 1e-3, lr_gamma = 1.0 / 3.0, holdout = 0.1, cutoff = -1, residual_weight = 0;
   std::size_t max_frames = 0;
   std::uint64_t seed = 0;
@@ -72,6 +73,8 @@ int run_train(const TrainCommand& c) {
     st.config = nn::default_config(role);
     if (c.layers >= 0) st.config.layers = c.layers;
     if (c.latent > 0) st.config.latent = c.latent;
+    if (c.message == "mean" && st.config.kind == nn::NetworkConfig::Kind::node)
+      st.config.message = nn::NetworkConfig::Message::mean;
     if (c.no_divergence && role == nn::NetRole::pressure) --st.config.inputs;  // the last feature, div_dt
     st.cutoff_l0 = c.cutoff > 0 ? static_cast<float>(c.cutoff) : nn::default_cutoff(role);
     st.epochs = c.epochs;
@@ -135,6 +138,11 @@ void add_train_command(CLI::App& app) {
   cmd->add_option("--seed", c->seed, "Seed (initialisation, shuffling)")->capture_default_str();
   cmd->add_option("--layers", c->layers, "Message-passing layers (default: the paper's)");
   cmd->add_option("--latent", c->latent, "Embedding width (default 64)");
+  cmd->add_option("--message", c->message,
+                  "Advection and pressure nets: neighbours averaged by the MPS kernel (FGN, eq. 7) or with equal "
+                  "weights (GraphSAGE's mean); --layers 0 gives an MLP per particle (paper Table 3)")
+      ->check(CLI::IsMember({"kernel", "mean"}))
+      ->capture_default_str();
   cmd->add_option("--cutoff", c->cutoff, "Graph radius in units of l0 (default: the net's)");
   cmd->add_option("--residual-weight", c->residual_weight,
                   "Pressure net: weight of ‖A p̂ − b‖²/‖b‖² (the MPS pressure equation) added to the MSE loss "

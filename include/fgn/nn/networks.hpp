@@ -4,6 +4,7 @@
 //  NodeNetwork (advection and pressure nets, paper §3.3):
 //    h⁰ = ε(f)                                   encoder MLP           eq. (5)
 //    M_i = Σ_j h_j W(r_ij) / Σ_j W(r_ij)           kernel-weighted mean  eqs. (6), (7)
+//          (message `mean`: W ≡ 1, GraphSAGE's mean aggregator; layers = 0: an MLP per particle)
 //    h_i ← Φ([h_i, M_i]) (+ h_i)                  update MLP            eq. (8)   × layers
 //    o_i = γ(h_i)                                 decoder MLP           eq. (9)
 //  EdgeNetwork (collision net, paper §3.4):
@@ -39,7 +40,11 @@ struct NetworkConfig {
   std::vector<int> decoder_hidden{32};  // decoder [latent, 32, outputs]
   int layers = 2;                  // rounds of message passing
   bool residual = true;            // h ← h + Φ(...) (and e ← e + Θ(...))
+  // Node network: how neighbours are averaged (paper Table 3): by the MPS kernel W(r_ij) (FGN's,
+  // eq. 7) or with equal weights (GraphSAGE's mean aggregator; the edges' weights are ignored).
+  enum class Message { kernel, mean } message = Message::kernel;
 };
+const char* to_string(NetworkConfig::Message m);
 
 // Layer sizes of one MLP and where its parameters sit in the network's flat parameter array.
 struct MlpLayout {
@@ -88,6 +93,7 @@ struct NetworkCache {
   explicit NetworkCache(MemorySpace space);
   std::deque<Matrix<T>> mats;  // the networks hand out slots in a fixed order; a deque keeps references stable
   Buffer<T> wsum;
+  Buffer<T> ones;  // the edges' weights of message `mean`
 };
 
 template <class T>

@@ -1,12 +1,17 @@
 #!/usr/bin/env bash
-# The message-passing ablation of the paper (Fig. 7): each network trained with 1, 2, 3 and 4
-# message-passing layers on the same labels, budget and seed, then scored on held-out test data
-# (the advection net on the varied-g-and-ν test set, the others on the test scenes). Writes
-# OUT/ablation.md (one table) and OUT/ablation.csv; the models, logs and datasets stay in OUT.
-#   scripts/ablation-layers.sh [OUT_DIR]          (default: ablation-out)
+# The ablations of the paper: each network trained in several variants on the same labels, budget
+# and seed, then scored on held-out test data (the advection net on the varied-g-and-ν test set,
+# the others on the test scenes). Writes OUT/ablation.md (one table) and OUT/ablation.csv; the
+# models, logs and datasets stay in OUT.
+#   Fig. 7, message-passing layers (the default): VARIANTS="L1 L2 L3 L4"
+#   Table 3, message functions:  VARIANTS="kernel mean mlp" NETS="advection pressure"
+#     (kernel: FGN's kernel-weighted mean, 2 layers; mean: GraphSAGE's mean aggregator, 2 layers;
+#      mlp: no message passing, --layers 0)
+#   scripts/ablation.sh [OUT_DIR]          (default: ablation-out)
 #   environment: FGN (default build/fgn), FGN_BACKEND (auto), STEPS (400), EVERY (4),
 #                PHYSICS_STEPS (60), PHYSICS_EVERY (6), TEST_STEPS (200), EPOCHS (2), FRAMES (600),
-#                LAYERS ("1 2 3 4"), NETS ("advection collision pressure")
+#                VARIANTS ("L1 L2 L3 L4"), NETS ("advection collision pressure"), SEED (0: the nets'
+#                initialisation and shuffling)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 fgn=${FGN:-build/fgn}
@@ -19,7 +24,8 @@ physics_every=${PHYSICS_EVERY:-6}
 test_steps=${TEST_STEPS:-200}
 epochs=${EPOCHS:-2}
 frames=${FRAMES:-600}
-layers=${LAYERS:-1 2 3 4}
+variants=${VARIANTS:-L1 L2 L3 L4}
+seed=${SEED:-0}
 nets=${NETS:-advection collision pressure}
 mkdir -p "$out"
 
@@ -33,8 +39,8 @@ mkdir -p "$out"
 [ -f "$out/test_physics.h5" ] || "$fgn" generate scenes/test/case*.json --split generalization --random-physics \
   --repeat 2 --seed 7 --steps "$test_steps" --every 20 --backend "$backend" --out "$out/test_physics.h5" --quiet
 
-common=(--epochs "$epochs" --max-frames "$frames" --lr 1e-3 --lr-step 2 --lr-gamma 0.3333 --seed 0 --backend "$backend")
-echo "net,layers,heldout_loss,test_loss,nmae,relative_l1,rmse,relative_tolerance,ms_per_training_step" > "$out/ablation.csv"
+common=(--epochs "$epochs" --max-frames "$frames" --lr 1e-3 --lr-step 2 --lr-gamma 0.3333 --seed "$seed" --backend "$backend")
+echo "net,variant,heldout_loss,test_loss,nmae,relative_l1,rmse,relative_tolerance,ms_per_training_step" > "$out/ablation.csv"
 for net in $nets; do
   data=("$out/train.h5")
   test="$out/test.h5"
@@ -42,9 +48,16 @@ for net in $nets; do
     data+=("$out/train_physics.h5")
     test="$out/test_physics.h5"
   fi
-  for l in $layers; do
-    name="${net}_L$l"
-    "$fgn" train --net "$net" --layers "$l" --data "${data[@]}" "${common[@]}" --out "$out/$name.h5" --overwrite \
+  for l in $variants; do
+    case "$l" in
+      L[0-9]*) flags=(--layers "${l#L}") ;;
+      kernel) flags=() ;;
+      mean) flags=(--message mean) ;;
+      mlp) flags=(--layers 0) ;;
+      *) echo "ablation: unknown variant '$l' (L<layers>, kernel, mean, mlp)" >&2; exit 2 ;;
+    esac
+    name="${net}_$l"
+    "$fgn" train --net "$net" "${flags[@]}" --data "${data[@]}" "${common[@]}" --out "$out/$name.h5" --overwrite \
       --log "$out/$name.csv" --quiet
     "$fgn" eval nets --model "$out/$name.h5" --data "$test" --net "$net" --backend "$backend" > "$out/$name.md"
     # The last epoch's held-out loss and time per step (training log), the test scores (eval nets).
@@ -58,7 +71,7 @@ for net in $nets; do
 done
 
 {
-  echo "| net | layers | held-out loss (standardised) | test loss | normalised MAE (eq. 31) | relative L1 | RMSE | relative tolerance (eq. 32) | ms per training step |"
+  echo "| net | variant | held-out loss (standardised) | test loss | normalised MAE (eq. 31) | relative L1 | RMSE | relative tolerance (eq. 32) | ms per training step |"
   echo "|---|---|---|---|---|---|---|---|---|"
   tail -n +2 "$out/ablation.csv" | awk -F, '{ printf "| %s | %s | %.4g | %.4g | %s | %s | %s | %s | %.3g |\n", $1, $2, $3, $4, $5, $6, $7, $8, $9 }'
 } > "$out/ablation.md"
