@@ -63,7 +63,7 @@ SolverState RankShare::state(std::int64_t step, std::size_t removed, const Latti
 
 bool RankShare::rebalance_when_due(std::int64_t steps, int every) {
   bool due = every > 0 && steps > 0 && steps % every == 0;
-  if (!due && steps - last_rebalance >= drift_spacing && comm.size() > 1) {
+  if (!due && steps > 0 && steps % drift_spacing == 0 && comm.size() > 1) {
     const auto mine = static_cast<std::uint64_t>(owned.size());
     const double largest = comm.max(static_cast<double>(mine));
     const double mean = static_cast<double>(comm.sum(mine)) / comm.size();
@@ -71,7 +71,6 @@ bool RankShare::rebalance_when_due(std::int64_t steps, int every) {
   }
   if (!due) return false;
   rebalance();
-  last_rebalance = steps;
   return true;
 }
 

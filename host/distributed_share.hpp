@@ -30,9 +30,10 @@ class RankShare {
 
   // Slabs on the present distribution, the particles to their owners, this rank's boundary (collective).
   void rebalance();
-  // Before step `steps`: rebalances every `every` steps (0: never on that schedule) and, at most
+  // Before step `steps`: rebalances every `every` steps (0: never on that schedule) and, checked
   // every drift_spacing steps, whenever the largest rank's fluid exceeds the mean share by the
-  // factor drift_imbalance (collective: two reductions of one number). True when it rebalanced.
+  // factor drift_imbalance (collective; the check is two reductions of one number). True when it
+  // rebalanced.
   bool rebalance_when_due(std::int64_t steps, int every);
   static constexpr double drift_imbalance = 1.2;
   static constexpr std::int64_t drift_spacing = 10;
@@ -66,7 +67,6 @@ class RankShare {
   std::vector<float> boundary_pressure;       // per local boundary particle
   std::uint32_t nd_local = 0;                 // dummy particles among them
   std::uint64_t rebalances = 0;               // since this share was made, the first included
-  std::int64_t last_rebalance = 0;            // the step before which the last one ran
 };
 
 // The health of a distributed step, as FluidBookkeeping::check over every rank's fluid (collective):
