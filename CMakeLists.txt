@@ -130,13 +130,16 @@ target_link_libraries(fgn_core
   PUBLIC fgn_options OpenMP::OpenMP_CXX
   PRIVATE ${HDF5_C_LIBRARIES} ZLIB::ZLIB nlohmann_json::nlohmann_json Eigen3::Eigen)
 
-# git commit for run records and benchmark reports
-execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
-                OUTPUT_VARIABLE FGN_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT FGN_GIT_COMMIT)
-  set(FGN_GIT_COMMIT "unknown")
-endif()
-target_compile_definitions(fgn_core PRIVATE FGN_GIT_COMMIT="${FGN_GIT_COMMIT}")
+# git commit for run records and benchmark reports, looked up at every build (not only when
+# configuring): generated/fgn_git_commit.h, rewritten only when the commit changes.
+set(FGN_GIT_COMMIT_HEADER ${CMAKE_CURRENT_BINARY_DIR}/generated/fgn_git_commit.h)
+add_custom_target(fgn_git_commit
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR} -DOUT=${FGN_GIT_COMMIT_HEADER}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/git_commit.cmake
+  BYPRODUCTS ${FGN_GIT_COMMIT_HEADER}
+  COMMENT "fgn: the source tree's git commit")
+add_dependencies(fgn_core fgn_git_commit)
+target_include_directories(fgn_core PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
 
 # --- benchmark harness (fgn bench; bench/harness) --------------------------------------------------
 file(GLOB FGN_HARNESS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/harness/*.cpp)

@@ -2,6 +2,8 @@
 
 #include <ctime>
 
+#include "fgn_git_commit.h"  // generated at build time (cmake/git_commit.cmake)
+
 namespace fgn {
 
 const char* git_commit() { return FGN_GIT_COMMIT; }
