@@ -226,9 +226,13 @@ struct DistributedMpsSolver::Impl {
 
   void step() {
     book->remove_due(*share, steps, domain);
-    if (share->rebalance_when_due(steps, rebalance_every)) bin_boundary();
+    if (share->rebalance_when_due(steps, rebalance_every)) {
+      bin_boundary();
+    } else if (moving->active()) {  // the walls, at t^n since the last step, have moved: this rank's again
+      share->select_boundary();
+      bin_boundary();
+    }
     book->emit_due(*share, steps);
-    if (moving->active()) place_boundary(steps);
     std::vector<dist::Particle>& owned = share->owned;
     const std::vector<std::uint32_t>& boundary_local = share->boundary_local;
     const HostParticles& boundary_all = share->boundary_all;
