@@ -436,7 +436,7 @@ enum class ListOp {
   mean_forward,   // m_i = Σ w_e x[src_e] / Σ w_e over the in-edges (eq. 7), and wsum_i = Σ w_e
   mean_backward,  // dx_j += Σ over the out-edges of (w_e / wsum[dst_e]) dm[dst_e]
   sum_backward,   // dx_j += Σ over the out-edges of dy[e]
-  segment_sum,    // y_i = Σ over the in-edges of x[e]
+  segment_sum,    // y_i = Σ over the in-edges of x[e] (or of w_e x[e])
 };
 
 struct ListArgs {
@@ -479,6 +479,8 @@ __global__ void __launch_bounds__(threads) row_lists_kernel(ListArgs a) {
         const float s = a.wsum[from];
         if (s == 0.f) continue;  // the forward wrote the constant 0 there: no gradient
         coef = a.w[e] / s;
+      } else if constexpr (Op == ListOp::segment_sum) {
+        if (a.w) coef = a.w[e];
       }
       const float* src = a.in + static_cast<std::size_t>(from) * a.cols;
 #pragma unroll
@@ -487,6 +489,8 @@ __global__ void __launch_bounds__(threads) row_lists_kernel(ListArgs a) {
         if (c < a.cols) {
           if constexpr (Op == ListOp::mean_forward || Op == ListOp::mean_backward) {
             acc[j] = fmaf(coef, src[c], acc[j]);
+          } else if constexpr (Op == ListOp::segment_sum) {
+            acc[j] = __fadd_rn(acc[j], __fmul_rn(coef, src[c]));  // as the CPU: each rounded, no fused multiply-add
           } else {
             acc[j] += src[c];
           }
@@ -520,25 +524,32 @@ void run_row_lists(Context& ctx, const ListArgs& a) {
   FGN_CUDA_CHECK_LAUNCH(s);
 }
 
-// out[r] = in[index[r]] for rows of `cols` columns, G lanes per row.
+// out[r] = in[index[r]] (times scale[r] where scale is given) for rows of `cols` columns, G lanes per row.
 template <unsigned G>
 __global__ void __launch_bounds__(threads) copy_rows_kernel(std::uint32_t rows, std::uint32_t cols,
                                                             const std::uint32_t* __restrict__ index,
-                                                            const float* __restrict__ in, float* __restrict__ out) {
+                                                            const float* __restrict__ in,
+                                                            const float* __restrict__ scale, float* __restrict__ out) {
   const auto row = static_cast<std::uint32_t>((static_cast<std::size_t>(blockIdx.x) * threads + threadIdx.x) / G);
   if (row >= rows) return;
   const float* src = in + static_cast<std::size_t>(index[row]) * cols;
   float* dst = out + static_cast<std::size_t>(row) * cols;
-  for (std::uint32_t c = threadIdx.x % G; c < cols; c += G) dst[c] = src[c];
+  if (scale) {
+    const float f = scale[row];
+    for (std::uint32_t c = threadIdx.x % G; c < cols; c += G) dst[c] = src[c] * f;
+  } else {
+    for (std::uint32_t c = threadIdx.x % G; c < cols; c += G) dst[c] = src[c];
+  }
 }
 
 void copy_rows(Context& ctx, std::uint32_t rows, std::uint32_t cols, const std::uint32_t* index, const float* in,
-               float* out) {
+               float* out, const float* scale = nullptr) {
   if (rows == 0 || cols == 0) return;
   cudaStream_t s = to_stream(ctx.stream());
   with_group_width(cols, [&](auto g) {
     constexpr unsigned G = decltype(g)::value;
-    copy_rows_kernel<G><<<grid_size(std::size_t{rows} * G, threads), threads, 0, s>>>(rows, cols, index, in, out);
+    copy_rows_kernel<G>
+        <<<grid_size(std::size_t{rows} * G, threads), threads, 0, s>>>(rows, cols, index, in, scale, out);
   });
   FGN_CUDA_CHECK_LAUNCH(s);
 }
@@ -724,18 +735,29 @@ void nn_gather_src_backward(Context& ctx, const GraphView& g, MatrixView<const f
   run_row_lists<ListOp::sum_backward>(ctx, a);
 }
 
-void nn_segment_sum_forward(Context& ctx, const GraphView& g, MatrixView<const float> x, MatrixView<float> y) {
+void nn_segment_sum_forward(Context& ctx, const GraphView& g, MatrixView<const float> x, MatrixView<float> y,
+                            const float* w) {
   ListArgs a;
   a.rows = g.num_dst;
   a.cols = x.cols;
   a.offsets = g.offsets;
+  a.w = w;
   a.in = x.data;
   a.out = y.data;
   run_row_lists<ListOp::segment_sum>(ctx, a);
 }
 
-void nn_segment_sum_backward(Context& ctx, const GraphView& g, MatrixView<const float> dy, MatrixView<float> dx) {
-  copy_rows(ctx, g.num_edges, dy.cols, g.dst, dy.data, dx.data);
+void nn_segment_sum_backward(Context& ctx, const GraphView& g, MatrixView<const float> dy, MatrixView<float> dx,
+                             const float* w) {
+  copy_rows(ctx, g.num_edges, dy.cols, g.dst, dy.data, dx.data, w);
+}
+
+void nn_gcn_edge_weights(Context& ctx, const nn_weights::GcnWeightOp<float>& op, std::uint32_t num_edges) {
+  launch_elementwise(ctx, num_edges, op);
+}
+
+void nn_normalise_edge_weights(Context& ctx, const nn_weights::NormaliseWeightsOp<float>& op, std::uint32_t num_dst) {
+  launch_elementwise(ctx, num_dst, op);
 }
 
 void nn_mse_loss(Context& ctx, MatrixView<const float> y, MatrixView<const float> t, const std::uint8_t* mask,

@@ -50,9 +50,8 @@ NetworkConfig config_from_json(const nlohmann::json& j, const std::string& where
     c.layers = j.at("layers").get<int>();
     c.residual = j.at("residual").get<bool>();
     const std::string message = j.value("message", std::string("kernel"));  // absent before Table 3's variants
-    FGN_EXPECTS(message == "kernel" || message == "mean", where, ": config.message must be 'kernel' or 'mean', got '",
-                message, "'");
-    c.message = message == "mean" ? NetworkConfig::Message::mean : NetworkConfig::Message::kernel;
+    FGN_EXPECTS(message_from_string(message, c.message), where,
+                ": config.message must be 'kernel', 'mean', 'gcn' or 'gn', got '", message, "'");
     const std::string act = j.value("activation", std::string("relu"));
     FGN_EXPECTS(act == "relu", where, ": config.activation '", act, "' is not supported (relu)");
   } catch (const nlohmann::json::exception& e) {

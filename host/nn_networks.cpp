@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <random>
 
 #include "fgn/error.hpp"
@@ -241,8 +242,11 @@ NetworkLayout make_layout(const NetworkConfig& c) {
   const int L = c.latent;
   l.encoder = mlp_layout(c.inputs, c.encoder_hidden, L, 0, off, "encoder", l.slices);
   if (c.kind == NetworkConfig::Kind::node) {
-    for (int k = 0; k < c.layers; ++k)
+    for (int k = 0; k < c.layers; ++k) {
+      if (c.message == NetworkConfig::Message::gn)
+        l.message.push_back(mlp_layout(2 * L, c.message_hidden, L, L, off, "message." + std::to_string(k), l.slices));
       l.update.push_back(mlp_layout(2 * L, c.update_hidden, L, L, off, "update." + std::to_string(k), l.slices));
+    }
   } else {
     for (int k = 0; k < c.layers; ++k) {
       l.message.push_back(mlp_layout(2 * L, c.message_hidden, L, L, off, "message." + std::to_string(k), l.slices));
@@ -280,28 +284,146 @@ std::vector<float> initial_parameters(const NetworkConfig& config, std::uint64_t
   return p;
 }
 
-const char* to_string(NetworkConfig::Message m) { return m == NetworkConfig::Message::mean ? "mean" : "kernel"; }
+const char* to_string(NetworkConfig::Message m) {
+  switch (m) {
+    case NetworkConfig::Message::mean: return "mean";
+    case NetworkConfig::Message::gcn: return "gcn";
+    case NetworkConfig::Message::gn: return "gn";
+    default: return "kernel";
+  }
+}
+
+bool message_from_string(const std::string& name, NetworkConfig::Message& m) {
+  for (auto v : {NetworkConfig::Message::kernel, NetworkConfig::Message::mean, NetworkConfig::Message::gcn,
+                 NetworkConfig::Message::gn})
+    if (name == to_string(v)) {
+      m = v;
+      return true;
+    }
+  return false;
+}
 
 template <class T>
-NetworkCache<T>::NetworkCache(MemorySpace space) : wsum(space), ones(space) {}
+NetworkCache<T>::NetworkCache(MemorySpace space) : wsum(space), ones(space), coef(space) {}
 
 namespace {
 
-// The batch a node network with message `mean` reads: every edge weighs 1 (held in cache.ones).
+// The edges' weights a node network reads, by its message function: the kernel's (the batch's),
+// 1 for `mean` (held in cache.ones), GCN's normalisation for `gcn` and the kernel weights normalised
+// over each node's in-edges for `gn` (both in cache.coef, made afresh for every batch).
 template <class T>
 GraphBatch<T> with_message_weights(Context& ctx, const NetworkConfig& c, const GraphBatch<T>& b, NetworkCache<T>& cache) {
   if (c.kind != NetworkConfig::Kind::node || c.message == NetworkConfig::Message::kernel) return b;
   const std::uint32_t edges = b.graph.num_edges;
-  if (cache.ones.size() != edges) {
-    cache.ones.resize(edges);
-    const std::vector<T> ones(edges, T(1));
-    cache.ones.copy_from_host(ones.data(), ones.size(), ctx.stream());
-    ctx.synchronize();  // the host vector goes out of scope
-  }
   GraphBatch<T> out = b;
-  out.edge_weight = cache.ones.data();
+  if (c.message == NetworkConfig::Message::mean) {
+    if (cache.ones.size() != edges) {
+      cache.ones.resize(edges);
+      const std::vector<T> ones(edges, T(1));
+      cache.ones.copy_from_host(ones.data(), ones.size(), ctx.stream());
+      ctx.synchronize();  // the host vector goes out of scope
+    }
+    out.edge_weight = cache.ones.data();
+    return out;
+  }
+  cache.coef.resize(edges);
+  if (c.message == NetworkConfig::Message::gcn) {
+    gcn_edge_weights<T>(ctx, b.graph, cache.coef.data());
+  } else {
+    normalise_edge_weights<T>(ctx, b.graph, b.edge_weight, cache.coef.data());
+  }
+  out.edge_weight = cache.coef.data();
   return out;
 }
+
+// One round's message M (num_nodes × latent) from h, as forward computes it, taking its matrices from
+// `slots` in a fixed order (the backward replays it): kernel, mean: [M]; gcn: [h_src, M]; gn: [h_dst,
+// h_src, Θ's layers…, M]. `b.edge_weight` holds the message's weights (with_message_weights).
+template <class T>
+struct MessagePass {
+  NetworkConfig::Message kind;
+  std::optional<MlpPass<T>> theta;  // gn
+  Matrix<T>* h_dst = nullptr;       // gn: h[dst_e] per edge
+  Matrix<T>* h_src = nullptr;       // gcn, gn: h[src_e] per edge
+  Matrix<T>* m = nullptr;
+
+  MessagePass(const NetworkConfig& c, const NetworkLayout& layout, const T* params, int l) : kind(c.message) {
+    if (kind == NetworkConfig::Message::gn) theta.emplace(MlpPass<T>{layout.message[static_cast<std::size_t>(l)], params, {}});
+  }
+
+  // Forward (or, replay: only takes the slots, computes nothing).
+  MatrixView<const T> run(Context& ctx, Slots<T>& slots, const GraphBatch<T>& b, MatrixView<const T> h, T* wsum,
+                          bool replay) {
+    const GraphView& g = b.graph;
+    const std::uint32_t n = g.num_dst, E = g.num_edges, L = h.cols;
+    switch (kind) {
+      case NetworkConfig::Message::kernel:
+      case NetworkConfig::Message::mean:
+        m = &slots.get(n, L);
+        if (!replay) weighted_mean_forward<T>(ctx, g, b.edge_weight, h, m->view(), wsum);
+        break;
+      case NetworkConfig::Message::gcn:
+        h_src = &slots.get(E, L);
+        m = &slots.get(n, L);
+        if (!replay) {
+          gather_src_forward<T>(ctx, g, h, h_src->view());
+          segment_sum_forward<T>(ctx, g, cview(*h_src), m->view(), b.edge_weight);
+        }
+        break;
+      case NetworkConfig::Message::gn: {
+        h_dst = &slots.get(E, L);
+        h_src = &slots.get(E, L);
+        if (!replay) {
+          segment_sum_backward<T>(ctx, g, h, h_dst->view());  // the gather of h[dst_e]
+          gather_src_forward<T>(ctx, g, h, h_src->view());
+        }
+        MatrixView<const T> mm;
+        if (replay) {
+          for (std::size_t k = 0; k + 1 < theta->layout.sizes.size(); ++k)
+            theta->act.push_back(&slots.get(E, static_cast<std::uint32_t>(theta->layout.sizes[k + 1])));
+          mm = cview(*theta->act.back());
+        } else {
+          mm = theta->forward(ctx, slots, cview(*h_dst), cview(*h_src));
+        }
+        m = &slots.get(n, L);
+        if (!replay) segment_sum_forward<T>(ctx, g, mm, m->view(), b.edge_weight);
+        break;
+      }
+    }
+    return cview(*m);
+  }
+
+  // Given dM, accumulates Θ's parameter gradients (gn) and adds the gradient with respect to h into dh.
+  void backward(Context& ctx, Slots<T>& scratch, const GraphBatch<T>& b, const T* wsum, MatrixView<const T> dm,
+                T* grad, MatrixView<T> dh) {
+    const GraphView& g = b.graph;
+    const std::uint32_t n = g.num_dst, E = g.num_edges, L = dm.cols;
+    switch (kind) {
+      case NetworkConfig::Message::kernel:
+      case NetworkConfig::Message::mean:
+        weighted_mean_backward<T>(ctx, g, b.edge_weight, wsum, dm, dh);
+        break;
+      case NetworkConfig::Message::gcn: {
+        Matrix<T>& dhs = scratch.get(E, L);
+        segment_sum_backward<T>(ctx, g, dm, dhs.view(), b.edge_weight);
+        gather_src_backward<T>(ctx, g, cview(dhs), dh);
+        break;
+      }
+      case NetworkConfig::Message::gn: {
+        Matrix<T>& dmm = scratch.get(E, L);
+        segment_sum_backward<T>(ctx, g, dm, dmm.view(), b.edge_weight);
+        Matrix<T>& dhd = scratch.get(E, L);
+        Matrix<T>& dhs = scratch.get(E, L);
+        theta->backward(ctx, scratch, cview(*h_dst), cview(*h_src), cview(dmm), grad, dhd.view(), dhs.view());
+        gather_src_backward<T>(ctx, g, cview(dhs), dh);
+        Matrix<T>& from_dst = scratch.get(n, L);
+        segment_sum_forward<T>(ctx, g, cview(dhd), from_dst.view());
+        add_inplace<T>(ctx, dh, cview(from_dst));
+        break;
+      }
+    }
+  }
+};
 
 }  // namespace
 
@@ -331,10 +453,10 @@ void Network<T>::forward(Context& ctx, const T* params, const GraphBatch<T>& bat
     MatrixView<const T> h = enc.forward(ctx, slots, b.features, {});
     cache.wsum.resize(n);
     for (int l = 0; l < config_.layers; ++l) {
-      Matrix<T>& m = slots.get(n, L);
-      weighted_mean_forward<T>(ctx, g, b.edge_weight, h, m.view(), cache.wsum.data());
+      MessagePass<T> msg(config_, layout_, params, l);
+      const MatrixView<const T> m = msg.run(ctx, slots, b, h, cache.wsum.data(), false);
       MlpPass<T> upd{layout_.update[static_cast<std::size_t>(l)], params, {}};
-      MatrixView<const T> u = upd.forward(ctx, slots, h, cview(m));
+      MatrixView<const T> u = upd.forward(ctx, slots, h, m);
       if (config_.residual) {
         Matrix<T>& hn = slots.get(n, L);
         add<T>(ctx, h, u, hn.view());
@@ -392,7 +514,9 @@ void Network<T>::forward(Context& ctx, const T* params, const GraphBatch<T>& bat
 template <class T>
 void Network<T>::infer(Context& ctx, const T* params, const GraphBatch<T>& batch, Matrix<T>& out,
                        NetworkCache<T>& cache) const {
-  if (ctx.is_cuda() || config_.kind != NetworkConfig::Kind::node) {
+  const bool averages_nodes =
+      config_.message == NetworkConfig::Message::kernel || config_.message == NetworkConfig::Message::mean;
+  if (ctx.is_cuda() || config_.kind != NetworkConfig::Kind::node || !averages_nodes) {
     forward(ctx, params, batch, out, &cache);
     return;
   }
@@ -429,10 +553,11 @@ void Network<T>::backward(Context& ctx, const T* params, const GraphBatch<T>& ba
     for (std::size_t k = 0; k + 1 < layout_.encoder.sizes.size(); ++k)
       enc.act.push_back(&fwd.get(n, static_cast<std::uint32_t>(layout_.encoder.sizes[k + 1])));
     std::vector<MatrixView<const T>> hs{cview(*enc.act.back())};
-    std::vector<Matrix<T>*> ms;
+    std::vector<MessagePass<T>> msgs;
     std::vector<MlpPass<T>> upds;
     for (int l = 0; l < config_.layers; ++l) {
-      ms.push_back(&fwd.get(n, L));
+      msgs.emplace_back(config_, layout_, params, l);
+      msgs.back().run(ctx, fwd, b, hs.back(), nullptr, true);
       MlpPass<T> upd{layout_.update[static_cast<std::size_t>(l)], params, {}};
       for (std::size_t k = 0; k + 1 < upd.layout.sizes.size(); ++k)
         upd.act.push_back(&fwd.get(n, static_cast<std::uint32_t>(upd.layout.sizes[k + 1])));
@@ -452,10 +577,11 @@ void Network<T>::backward(Context& ctx, const T* params, const GraphBatch<T>& ba
       const MatrixView<const T> h_in = hs[static_cast<std::size_t>(l)];
       Matrix<T>& dprev = scratch.get(n, L);
       Matrix<T>& dm = scratch.get(n, L);
-      upds[static_cast<std::size_t>(l)].backward(ctx, scratch, h_in, cview(*ms[static_cast<std::size_t>(l)]),
-                                                 cview(*dh), grad, dprev.view(), dm.view());
+      MessagePass<T>& msg = msgs[static_cast<std::size_t>(l)];
+      upds[static_cast<std::size_t>(l)].backward(ctx, scratch, h_in, cview(*msg.m), cview(*dh), grad, dprev.view(),
+                                                 dm.view());
       if (config_.residual) add_inplace<T>(ctx, dprev.view(), cview(*dh));
-      weighted_mean_backward<T>(ctx, g, b.edge_weight, cache.wsum.data(), cview(dm), dprev.view());
+      msg.backward(ctx, scratch, b, cache.wsum.data(), cview(dm), grad, dprev.view());
       dh = &dprev;
     }
     enc.backward(ctx, scratch, b.features, {}, cview(*dh), grad, {}, {});

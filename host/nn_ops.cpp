@@ -523,37 +523,87 @@ void gather_src_backward(Context& ctx, const GraphView& g, MatrixView<const T> d
 }
 
 template <class T>
-void segment_sum_forward(Context& ctx, const GraphView& g, MatrixView<const T> x, MatrixView<T> y) {
+void segment_sum_forward(Context& ctx, const GraphView& g, MatrixView<const T> x, MatrixView<T> y, const T* w) {
   constexpr const char* op = "segment_sum_forward";
   const bool gpu = use_cuda<T>(ctx, op);
   expect_graph(op, g, need_offsets);
   expect_input(op, "x", x, g.num_edges, x.cols);
   expect_output(op, "y", y, g.num_dst, x.cols);
+  if (w) expect_array(op, "w", w, g.num_edges);
   if (!y.data || y.size() == 0) return;
   if (gpu) {
-    if constexpr (std::is_same_v<T, float>) FGN_CUDA_CALL(detail::cuda::nn_segment_sum_forward(ctx, g, x, y));
+    if constexpr (std::is_same_v<T, float>) FGN_CUDA_CALL(detail::cuda::nn_segment_sum_forward(ctx, g, x, y, w));
     return;
   }
   const std::uint32_t c = x.cols;
   const auto rows = static_cast<std::int64_t>(g.num_dst);
-  cpu_row_blocks(rows, (rows + g.num_edges) * c, true, [&](std::int64_t r0, std::int64_t r1) {
-    cpu::segment_sum_rows(g.offsets, x.data, c, y.data, r0, r1);
+  if (!w) {
+    cpu_row_blocks(rows, (rows + g.num_edges) * c, true, [&](std::int64_t r0, std::int64_t r1) {
+      cpu::segment_sum_rows(g.offsets, x.data, c, y.data, r0, r1);
+    });
+    return;
+  }
+  cpu_row_blocks(rows, (rows + g.num_edges) * (c + 1), true, [&](std::int64_t r0, std::int64_t r1) {
+    for (std::int64_t i = r0; i < r1; ++i) {
+      T* yi = y.data + static_cast<std::size_t>(i) * c;
+      std::fill(yi, yi + c, T(0));
+      for (std::uint32_t e = g.offsets[i]; e < g.offsets[i + 1]; ++e) {
+        const T* xe = x.data + static_cast<std::size_t>(e) * c;
+        for (std::uint32_t k = 0; k < c; ++k) yi[k] += w[e] * xe[k];
+      }
+    }
   });
 }
 
 template <class T>
-void segment_sum_backward(Context& ctx, const GraphView& g, MatrixView<const T> dy, MatrixView<T> dx) {
+void segment_sum_backward(Context& ctx, const GraphView& g, MatrixView<const T> dy, MatrixView<T> dx, const T* w) {
   constexpr const char* op = "segment_sum_backward";
   const bool gpu = use_cuda<T>(ctx, op);
   expect_graph(op, g, need_dst);
   expect_input(op, "dy", dy, g.num_dst, dy.cols);
   expect_output(op, "dx", dx, g.num_edges, dy.cols);
+  if (w) expect_array(op, "w", w, g.num_edges);
   if (!dx.data || dx.size() == 0) return;
   if (gpu) {
-    if constexpr (std::is_same_v<T, float>) FGN_CUDA_CALL(detail::cuda::nn_segment_sum_backward(ctx, g, dy, dx));
+    if constexpr (std::is_same_v<T, float>) FGN_CUDA_CALL(detail::cuda::nn_segment_sum_backward(ctx, g, dy, dx, w));
     return;
   }
   cpu_copy_rows(g.num_edges, dy.cols, g.dst, dy.data, dx.data);
+  if (w) {
+    const std::uint32_t c = dy.cols;
+    cpu_elementwise(dx.size(), [&](std::size_t i) { dx.data[i] *= w[i / c]; });
+  }
+}
+
+template <class T>
+void gcn_edge_weights(Context& ctx, const GraphView& g, T* a) {
+  constexpr const char* op = "gcn_edge_weights";
+  const bool gpu = use_cuda<T>(ctx, op);
+  expect_graph(op, g, need_offsets | need_src | need_dst | need_transpose);
+  expect_array(op, "a", a, g.num_edges);
+  if (g.num_edges == 0) return;
+  const detail::nn_weights::GcnWeightOp<T> f{g.offsets, g.t_offsets, g.src, g.dst, a};
+  if (gpu) {
+    if constexpr (std::is_same_v<T, float>) FGN_CUDA_CALL(detail::cuda::nn_gcn_edge_weights(ctx, f, g.num_edges));
+    return;
+  }
+  cpu_elementwise(g.num_edges, f);
+}
+
+template <class T>
+void normalise_edge_weights(Context& ctx, const GraphView& g, const T* w, T* a) {
+  constexpr const char* op = "normalise_edge_weights";
+  const bool gpu = use_cuda<T>(ctx, op);
+  expect_graph(op, g, need_offsets);
+  expect_array(op, "w", w, g.num_edges);
+  expect_array(op, "a", a, g.num_edges);
+  if (g.num_edges == 0) return;
+  const detail::nn_weights::NormaliseWeightsOp<T> f{g.offsets, w, a};
+  if (gpu) {
+    if constexpr (std::is_same_v<T, float>) FGN_CUDA_CALL(detail::cuda::nn_normalise_edge_weights(ctx, f, g.num_dst));
+    return;
+  }
+  cpu_elementwise(g.num_dst, f);
 }
 
 // ----- loss and optimiser ---------------------------------------------------------------------------
@@ -666,8 +716,10 @@ void build_transpose(std::uint32_t num_src, std::uint32_t num_edges, const std::
                                           MatrixView<T>);                                                           \
   template void gather_src_forward<T>(Context&, const GraphView&, MatrixView<const T>, MatrixView<T>);               \
   template void gather_src_backward<T>(Context&, const GraphView&, MatrixView<const T>, MatrixView<T>);              \
-  template void segment_sum_forward<T>(Context&, const GraphView&, MatrixView<const T>, MatrixView<T>);              \
-  template void segment_sum_backward<T>(Context&, const GraphView&, MatrixView<const T>, MatrixView<T>);             \
+  template void segment_sum_forward<T>(Context&, const GraphView&, MatrixView<const T>, MatrixView<T>, const T*);    \
+  template void segment_sum_backward<T>(Context&, const GraphView&, MatrixView<const T>, MatrixView<T>, const T*);   \
+  template void gcn_edge_weights<T>(Context&, const GraphView&, T*);                                                 \
+  template void normalise_edge_weights<T>(Context&, const GraphView&, const T*, T*);                                 \
   template void mse_loss<T>(Context&, MatrixView<const T>, MatrixView<const T>, const std::uint8_t*, MatrixView<T>,  \
                             double*);
 

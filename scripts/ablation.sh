@@ -4,9 +4,10 @@
 # the others on the test scenes). Writes OUT/ablation.md (one table) and OUT/ablation.csv; the
 # models, logs and datasets stay in OUT.
 #   Fig. 7, message-passing layers (the default): VARIANTS="L1 L2 L3 L4"
-#   Table 3, message functions:  VARIANTS="kernel mean mlp" NETS="advection pressure"
-#     (kernel: FGN's kernel-weighted mean, 2 layers; mean: GraphSAGE's mean aggregator, 2 layers;
-#      mlp: no message passing, --layers 0)
+#   Table 3, message functions:  VARIANTS="kernel mean gcn gn mlp" NETS="advection pressure"
+#     (kernel: FGN's kernel-weighted mean; mean: GraphSAGE's mean aggregator; gcn: GCN's normalised
+#      sum; gn: a graph network's edge MLP, averaged by the kernel; all 2 layers; mlp: no message
+#      passing, --layers 0)
 #   scripts/ablation.sh [OUT_DIR]          (default: ablation-out)
 #   environment: FGN (default build/fgn), FGN_BACKEND (auto), STEPS (400), EVERY (4),
 #                PHYSICS_STEPS (60), PHYSICS_EVERY (6), TEST_STEPS (200), EPOCHS (2), FRAMES (600),
@@ -52,9 +53,9 @@ for net in $nets; do
     case "$l" in
       L[0-9]*) flags=(--layers "${l#L}") ;;
       kernel) flags=() ;;
-      mean) flags=(--message mean) ;;
+      mean|gcn|gn) flags=(--message "$l") ;;
       mlp) flags=(--layers 0) ;;
-      *) echo "ablation: unknown variant '$l' (L<layers>, kernel, mean, mlp)" >&2; exit 2 ;;
+      *) echo "ablation: unknown variant '$l' (L<layers>, kernel, mean, gcn, gn, mlp)" >&2; exit 2 ;;
     esac
     name="${net}_$l"
     "$fgn" train --net "$net" "${flags[@]}" --data "${data[@]}" "${common[@]}" --out "$out/$name.h5" --overwrite \

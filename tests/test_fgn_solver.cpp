@@ -66,6 +66,17 @@ TEST(FgnModel, RoundTripsAndRefusesBadFiles) {
     nn::save_model(mean_path, mean, true);
     EXPECT_EQ(nn::load_model(mean_path).net(nn::NetRole::pressure).config.message, nn::NetworkConfig::Message::mean);
     EXPECT_EQ(nn::load_model(mean_path).net(nn::NetRole::advection).config.message, nn::NetworkConfig::Message::kernel);
+    // A graph network's message function brings its edge MLPs' parameters along.
+    nn::FgnModel gn = m;
+    nn::NetworkConfig& gc = gn.slot(nn::NetRole::advection)->config;
+    gc.message = nn::NetworkConfig::Message::gn;
+    gn.slot(nn::NetRole::advection)->parameters = nn::initial_parameters(gc, 5);
+    ASSERT_GT(gn.net(nn::NetRole::advection).parameters.size(), m.net(nn::NetRole::advection).parameters.size());
+    const std::string gn_path = temp_path("fgn_model_gn.h5");
+    nn::save_model(gn_path, gn, true);
+    const nn::FgnModel back = nn::load_model(gn_path);
+    EXPECT_EQ(back.net(nn::NetRole::advection).config.message, nn::NetworkConfig::Message::gn);
+    EXPECT_EQ(back.net(nn::NetRole::advection).parameters, gn.net(nn::NetRole::advection).parameters);
   }
   EXPECT_THROW(nn::load_model(temp_path("no_such_model.h5")), Error);
   // A truncated copy and a file that is not HDF5.

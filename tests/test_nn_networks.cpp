@@ -167,6 +167,81 @@ TEST(NnNetworks, MeanMessageNetworkGradientsAndWeights) {
   EXPECT_GT(differ, 1e-6);  // the kernel network does weigh its edges
 }
 
+// GCN's and a graph network's message functions (paper Table 3): the whole network's gradients,
+// through the edges' constants and (gn) the edge MLP; gn's parameters include one Θ per layer.
+TEST(NnNetworks, GcnAndGnMessageNetworkGradients) {
+  for (const auto m : {NetworkConfig::Message::gcn, NetworkConfig::Message::gn}) {
+    SCOPED_TRACE(to_string(m));
+    NetworkConfig c = small_config(NetworkConfig::Kind::node, 2, true);
+    c.message = m;
+    check_gradients(c, 13);
+    c.residual = false;
+    c.layers = 1;
+    check_gradients(c, 14);
+  }
+  NetworkConfig c;
+  c.inputs = 8;
+  c.outputs = 3;
+  const std::size_t kernel_count = make_layout(c).parameter_count;
+  c.message = NetworkConfig::Message::gcn;
+  EXPECT_EQ(make_layout(c).parameter_count, kernel_count);
+  c.message = NetworkConfig::Message::gn;
+  const NetworkLayout gn = make_layout(c);
+  EXPECT_EQ(gn.parameter_count, kernel_count + 2 * (128 * 32 + 32 + 32 * 64 + 64));  // Θ [128, 32, 64] per layer
+  ASSERT_EQ(gn.message.size(), 2u);
+  EXPECT_TRUE(std::any_of(gn.slices.begin(), gn.slices.end(), [](const auto& sl) { return sl.name == "message.1.0.weight"; }));
+  NetworkConfig::Message parsed;
+  for (const char* name : {"kernel", "mean", "gcn", "gn"}) {
+    ASSERT_TRUE(message_from_string(name, parsed)) << name;
+    EXPECT_STREQ(to_string(parsed), name);
+  }
+  EXPECT_FALSE(message_from_string("sage", parsed));
+}
+
+// The message functions are different functions of the same parameters' shapes: on one graph and
+// one set of parameters, kernel, mean and gcn give different outputs, and gcn ignores the edges'
+// kernel weights while gn reads them.
+TEST(NnNetworks, MessageFunctionsDifferAndReadTheirWeights) {
+  TestGraph g = random_graph(23, 4, 20);
+  std::mt19937 rng(21);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  NetworkConfig base = small_config(NetworkConfig::Kind::node, 2, true);
+  std::vector<double> feat(static_cast<std::size_t>(g.n) * base.inputs);
+  for (double& x : feat) x = nd(rng);
+  const auto run = [&](NetworkConfig::Message m, const std::vector<double>& w) {
+    NetworkConfig c = base;
+    c.message = m;
+    const auto pf = initial_parameters(c, 22);
+    const std::vector<double> params(pf.begin(), pf.end());
+    GraphBatch<double> b;
+    b.graph = g.view();
+    b.edge_weight = w.data();
+    b.features = {feat.data(), g.n, static_cast<std::uint32_t>(c.inputs)};
+    b.output_rows = g.n;
+    Context ctx(Backend::cpu);
+    NetworkCache<double> cache(MemorySpace::host), scratch(MemorySpace::host);
+    Matrix<double> out(MemorySpace::host), inferred(MemorySpace::host);
+    Network<double>(c, MemorySpace::host).forward(ctx, params.data(), b, out, &cache);
+    Network<double>(c, MemorySpace::host).infer(ctx, params.data(), b, inferred, scratch);
+    EXPECT_EQ(std::memcmp(inferred.data(), out.data(), out.size() * sizeof(double)), 0) << "infer and forward";
+    return out.buffer().to_host();
+  };
+  const auto max_diff = [](const std::vector<double>& a, const std::vector<double>& b) {
+    double d = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) d = std::max(d, std::abs(a[i] - b[i]));
+    return d;
+  };
+  std::vector<double> w2 = g.weight;
+  for (double& x : w2) x = x * x + 0.1;
+  const auto kernel = run(NetworkConfig::Message::kernel, g.weight), mean = run(NetworkConfig::Message::mean, g.weight),
+             gcn = run(NetworkConfig::Message::gcn, g.weight), gcn2 = run(NetworkConfig::Message::gcn, w2),
+             gn = run(NetworkConfig::Message::gn, g.weight), gn2 = run(NetworkConfig::Message::gn, w2);
+  EXPECT_GT(max_diff(gcn, mean), 1e-6);
+  EXPECT_GT(max_diff(gcn, kernel), 1e-6);
+  EXPECT_EQ(max_diff(gcn, gcn2), 0.0);
+  EXPECT_GT(max_diff(gn, gn2), 1e-6);
+}
+
 TEST(NnNetworks, EdgeNetworkGradientsMatchFiniteDifferences) {
   check_gradients(small_config(NetworkConfig::Kind::edge, 1, true), 6);
   check_gradients(small_config(NetworkConfig::Kind::edge, 2, true), 7);  // with a node update
@@ -372,11 +447,14 @@ TEST(NnNetworksCuda, LearnsAKernelWeightedMean) {
 // Forward and backward of both networks, CUDA against CPU (float).
 TEST(NnNetworksCuda, ForwardAndBackwardAgreeWithCpu) {
   FGN_REQUIRE_CUDA();
-  for (int variant = 0; variant < 3; ++variant) {
+  for (int variant = 0; variant < 5; ++variant) {
     const auto kind = variant == 1 ? NetworkConfig::Kind::edge : NetworkConfig::Kind::node;
     NetworkConfig c = small_config(kind, 2, true);
     c.latent = 32;
     if (variant == 2) c.message = NetworkConfig::Message::mean;
+    if (variant == 3) c.message = NetworkConfig::Message::gcn;
+    if (variant == 4) c.message = NetworkConfig::Message::gn;
+    SCOPED_TRACE(::testing::Message() << "variant " << variant);
     const TestGraph g = random_graph(3000, 20, 5);
     const bool node = kind == NetworkConfig::Kind::node;
     const std::size_t rows = node ? g.n : g.src.size();

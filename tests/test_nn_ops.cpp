@@ -321,6 +321,18 @@ TEST(NnOps, GatherAndSegmentSumGradientsMatchFiniteDifferences) {
       segment_sum_backward<double>(ctx, g.view(), cv(r, g.num_dst, c), mv(dx, ne, c));
       check_gradient("segment dx", x, dx, loss);
     }
+    {  // with per-edge weights
+      const std::vector<double> w = edge_weights(g, 46, 2);
+      std::vector<double> x = random_values(std::size_t{ne} * c, 47), r = random_values(std::size_t{g.num_dst} * c, 48);
+      const auto loss = [&] {
+        std::vector<double> y(std::size_t{g.num_dst} * c);
+        segment_sum_forward<double>(ctx, g.view(), cv(x, ne, c), mv(y, g.num_dst, c), w.data());
+        return dot(r, y);
+      };
+      std::vector<double> dx(x.size());
+      segment_sum_backward<double>(ctx, g.view(), cv(r, g.num_dst, c), mv(dx, ne, c), w.data());
+      check_gradient("weighted segment dx", x, dx, loss);
+    }
   }
 }
 
@@ -425,6 +437,42 @@ TEST(NnOps, GraphForwardsMatchReferenceLoops) {
       for (u32 k = 0; k < c; ++k) s_ref[std::size_t{g.dst[e]} * c + k] += xe[std::size_t{e} * c + k];
     segment_sum_forward<double>(ctx, g.view(), cv(xe, ne, c), mv(s, g.num_dst, c));
     for (std::size_t i = 0; i < s.size(); ++i) EXPECT_NEAR(s[i], s_ref[i], 1e-14) << i;
+
+    std::vector<double> ws_ref(s.size(), 0.0);
+    for (u32 e = 0; e < ne; ++e)
+      for (u32 k = 0; k < c; ++k) ws_ref[std::size_t{g.dst[e]} * c + k] += w[e] * xe[std::size_t{e} * c + k];
+    segment_sum_forward<double>(ctx, g.view(), cv(xe, ne, c), mv(s, g.num_dst, c), w.data());
+    for (std::size_t i = 0; i < s.size(); ++i) EXPECT_NEAR(s[i], ws_ref[i], 1e-14) << "weighted " << i;
+  }
+}
+
+// The message functions' edge constants against counts made from the edge list itself.
+TEST(NnOps, EdgeWeightsMatchReferenceLoops) {
+  Context ctx(Backend::cpu);
+  for (const TestGraph& g : {small_graph(), random_graph(50, 70, 40, 9, 85)}) {
+    const u32 ne = g.num_edges();
+    std::vector<double> in_degree(g.num_dst, 0.0), out_degree(g.num_src, 0.0);
+    for (u32 e = 0; e < ne; ++e) {
+      in_degree[g.dst[e]] += 1;
+      out_degree[g.src[e]] += 1;
+    }
+    std::vector<double> a(ne, std::nan(""));
+    gcn_edge_weights<double>(ctx, g.view(), a.data());
+    for (u32 e = 0; e < ne; ++e)
+      EXPECT_NEAR(a[e], 1.0 / std::sqrt((in_degree[g.dst[e]] + 1) * (out_degree[g.src[e]] + 1)), 1e-15) << e;
+
+    const std::vector<double> w = edge_weights(g, 86, 5);  // the edges into node 5 weigh 0
+    std::vector<double> total(g.num_dst, 0.0);
+    for (u32 e = 0; e < ne; ++e) total[g.dst[e]] += w[e];
+    std::fill(a.begin(), a.end(), std::nan(""));
+    normalise_edge_weights<double>(ctx, g.view(), w.data(), a.data());
+    std::vector<double> sum_a(g.num_dst, 0.0);
+    for (u32 e = 0; e < ne; ++e) {
+      EXPECT_NEAR(a[e], total[g.dst[e]] > 0 ? w[e] / total[g.dst[e]] : 0.0, 1e-15) << e;
+      sum_a[g.dst[e]] += a[e];
+    }
+    for (u32 i = 0; i < g.num_dst; ++i)
+      if (total[i] > 0) EXPECT_NEAR(sum_a[i], 1.0, 1e-14) << "the weights into " << i << " sum to 1";
   }
 }
 
@@ -1095,7 +1143,25 @@ void compare_graph_ops(Context& gpu, const TestGraph& g, u32 c, unsigned seed) {
   gather_src_backward<float>(gpu, dg.g, cv(dye_d, ne, c), mv(dxg_d, g.num_src, c));
   segment_sum_forward<float>(gpu, dg.g, cv(xe_d, ne, c), mv(s_d, g.num_dst, c));
   segment_sum_backward<float>(gpu, dg.g, cv(dm_d, g.num_dst, c), mv(dxe_d, ne, c));
+  // Weighted segment sums and the message functions' edge constants.
+  std::vector<float> sw(s.size()), dxw(dxe.size()), gcn(ne), nrm(ne);
+  segment_sum_forward<float>(cpu, hv, cv(xe, ne, c), mv(sw, g.num_dst, c), w.data());
+  segment_sum_backward<float>(cpu, hv, cv(dm, g.num_dst, c), mv(dxw, ne, c), w.data());
+  gcn_edge_weights<float>(cpu, hv, gcn.data());
+  normalise_edge_weights<float>(cpu, hv, w.data(), nrm.data());
+  std::vector<double> bsw(s.size());
+  segment_sum_forward<double>(cpu, hv, cv(xea, ne, c), mv(bsw, g.num_dst, c), wa.data());
+  Buffer<float> sw_d(sw.size(), MemorySpace::device), dxw_d(dxw.size(), MemorySpace::device),
+      gcn_d(ne, MemorySpace::device), nrm_d(ne, MemorySpace::device);
+  segment_sum_forward<float>(gpu, dg.g, cv(xe_d, ne, c), mv(sw_d, g.num_dst, c), w_d.data());
+  segment_sum_backward<float>(gpu, dg.g, cv(dm_d, g.num_dst, c), mv(dxw_d, ne, c), w_d.data());
+  gcn_edge_weights<float>(gpu, dg.g, gcn_d.data());
+  normalise_edge_weights<float>(gpu, dg.g, w_d.data(), nrm_d.data());
   gpu.synchronize();
+  expect_bounded(sw_d.to_host(), sw, bsw, "weighted segment sum");
+  expect_bitwise(dxw_d.to_host(), dxw, "weighted segment sum dx");
+  expect_bounded(gcn_d.to_host(), gcn, magnitudes(gcn), "gcn edge weights");
+  expect_bounded(nrm_d.to_host(), nrm, magnitudes(nrm), "normalised edge weights");
   expect_bounded(m_d.to_host(), m, bm, "weighted mean");
   expect_bounded(wsum_d.to_host(), wsum, bws, "wsum");
   expect_bounded(dxm_d.to_host(), dxm, bdxm, "weighted mean dx");

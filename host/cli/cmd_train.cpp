@@ -73,8 +73,7 @@ int run_train(const TrainCommand& c) {
     st.config = nn::default_config(role);
     if (c.layers >= 0) st.config.layers = c.layers;
     if (c.latent > 0) st.config.latent = c.latent;
-    if (c.message == "mean" && st.config.kind == nn::NetworkConfig::Kind::node)
-      st.config.message = nn::NetworkConfig::Message::mean;
+    if (st.config.kind == nn::NetworkConfig::Kind::node) nn::message_from_string(c.message, st.config.message);
     if (c.no_divergence && role == nn::NetRole::pressure) --st.config.inputs;  // the last feature, div_dt
     st.cutoff_l0 = c.cutoff > 0 ? static_cast<float>(c.cutoff) : nn::default_cutoff(role);
     st.epochs = c.epochs;
@@ -139,9 +138,11 @@ void add_train_command(CLI::App& app) {
   cmd->add_option("--layers", c->layers, "Message-passing layers (default: the paper's)");
   cmd->add_option("--latent", c->latent, "Embedding width (default 64)");
   cmd->add_option("--message", c->message,
-                  "Advection and pressure nets: neighbours averaged by the MPS kernel (FGN, eq. 7) or with equal "
-                  "weights (GraphSAGE's mean); --layers 0 gives an MLP per particle (paper Table 3)")
-      ->check(CLI::IsMember({"kernel", "mean"}))
+                  "Advection and pressure nets' message function (paper Table 3): neighbours averaged by the MPS "
+                  "kernel (kernel: FGN, eq. 7), with equal weights (mean: GraphSAGE), summed with GCN's degree "
+                  "normalisation (gcn), or through an edge MLP averaged by the kernel (gn: a graph network); "
+                  "--layers 0 gives an MLP per particle")
+      ->check(CLI::IsMember({"kernel", "mean", "gcn", "gn"}))
       ->capture_default_str();
   cmd->add_option("--cutoff", c->cutoff, "Graph radius in units of l0 (default: the net's)");
   cmd->add_option("--residual-weight", c->residual_weight,

@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "fgn/context.hpp"
+#include "fgn/detail/nn_edge_weights.hpp"
 #include "fgn/nn/tensor.hpp"
 
 namespace fgn::detail::cuda {
@@ -32,10 +33,14 @@ void nn_gather_src_forward(Context& ctx, const nn::GraphView& g, nn::MatrixView<
                            nn::MatrixView<float> y);
 void nn_gather_src_backward(Context& ctx, const nn::GraphView& g, nn::MatrixView<const float> dy,
                             nn::MatrixView<float> dx);
+// w: per-edge weights, or null (all 1).
 void nn_segment_sum_forward(Context& ctx, const nn::GraphView& g, nn::MatrixView<const float> x,
-                            nn::MatrixView<float> y);
+                            nn::MatrixView<float> y, const float* w);
 void nn_segment_sum_backward(Context& ctx, const nn::GraphView& g, nn::MatrixView<const float> dy,
-                             nn::MatrixView<float> dx);
+                             nn::MatrixView<float> dx, const float* w);
+// The message functions' edge constants: op over the edges, and over the destination rows.
+void nn_gcn_edge_weights(Context& ctx, const nn_weights::GcnWeightOp<float>& op, std::uint32_t num_edges);
+void nn_normalise_edge_weights(Context& ctx, const nn_weights::NormaliseWeightsOp<float>& op, std::uint32_t num_dst);
 
 // loss: device double (may be null); dy may be null.
 void nn_mse_loss(Context& ctx, nn::MatrixView<const float> y, nn::MatrixView<const float> t,

@@ -4,7 +4,13 @@
 //  NodeNetwork (advection and pressure nets, paper §3.3):
 //    h⁰ = ε(f)                                   encoder MLP           eq. (5)
 //    M_i = Σ_j h_j W(r_ij) / Σ_j W(r_ij)           kernel-weighted mean  eqs. (6), (7)
-//          (message `mean`: W ≡ 1, GraphSAGE's mean aggregator; layers = 0: an MLP per particle)
+//          or another message function (paper Table 3; NetworkConfig::Message):
+//            mean: W ≡ 1 (GraphSAGE's mean aggregator);
+//            gcn:  M_i = Σ_j h_j / sqrt(d̂_i d̂_j), d̂ = degree + 1 (GCN's symmetric normalisation; the
+//                  self-loop's own term is h_i in Φ's input);
+//            gn:   M_i = Σ_j Θ([h_i, h_j]) W(r_ij) / Σ_j W(r_ij), an edge MLP per pair (a graph network's
+//                  edge update), averaged with the kernel, the edges' only geometric attribute here;
+//          layers = 0: an MLP per particle
 //    h_i ← Φ([h_i, M_i]) (+ h_i)                  update MLP            eq. (8)   × layers
 //    o_i = γ(h_i)                                 decoder MLP           eq. (9)
 //  EdgeNetwork (collision net, paper §3.4):
@@ -36,15 +42,19 @@ struct NetworkConfig {
   int latent = 64;
   std::vector<int> encoder_hidden{32};  // encoder [inputs, 32, latent]
   std::vector<int> update_hidden{32};   // Φ [2 latent, 32, latent]
-  std::vector<int> message_hidden{32};  // Θ [2 latent, 32, latent] (edge network)
+  std::vector<int> message_hidden{32};  // Θ [2 latent, 32, latent] (edge network; node network: message gn)
   std::vector<int> decoder_hidden{32};  // decoder [latent, 32, outputs]
   int layers = 2;                  // rounds of message passing
   bool residual = true;            // h ← h + Φ(...) (and e ← e + Θ(...))
-  // Node network: how neighbours are averaged (paper Table 3): by the MPS kernel W(r_ij) (FGN's,
-  // eq. 7) or with equal weights (GraphSAGE's mean aggregator; the edges' weights are ignored).
-  enum class Message { kernel, mean } message = Message::kernel;
+  // Node network: the message function (paper Table 3, the header above): neighbours averaged by
+  // the MPS kernel W(r_ij) (FGN's, eq. 7), with equal weights (GraphSAGE's mean), summed with GCN's
+  // degree normalisation, or passed through an edge MLP and averaged by the kernel (GN). mean and
+  // gcn ignore the edges' kernel weights.
+  enum class Message { kernel, mean, gcn, gn } message = Message::kernel;
 };
 const char* to_string(NetworkConfig::Message m);
+// The message function named `name` ("kernel", "mean", "gcn", "gn"); false for any other name.
+bool message_from_string(const std::string& name, NetworkConfig::Message& m);
 
 // Layer sizes of one MLP and where its parameters sit in the network's flat parameter array.
 struct MlpLayout {
@@ -57,7 +67,7 @@ struct MlpLayout {
 struct NetworkLayout {
   MlpLayout encoder, decoder;
   std::vector<MlpLayout> update;   // per layer (node network: all layers; edge network: layers − 1)
-  std::vector<MlpLayout> message;  // per layer (edge network)
+  std::vector<MlpLayout> message;  // per layer (edge network; node network with message gn)
   std::size_t parameter_count = 0;
   // Named slices ("encoder.0.weight", "update.1.bias", …) in file order.
   struct Slice {
@@ -94,6 +104,7 @@ struct NetworkCache {
   std::deque<Matrix<T>> mats;  // the networks hand out slots in a fixed order; a deque keeps references stable
   Buffer<T> wsum;
   Buffer<T> ones;  // the edges' weights of message `mean`
+  Buffer<T> coef;  // the edges' coefficients of messages `gcn` and `gn` (nn::gcn_edge_weights, normalise_edge_weights)
 };
 
 template <class T>

@@ -1,7 +1,8 @@
 // The operations the graph networks are composed of, each with a forward and a hand-written backward
 // (no autograd): dense layers, ReLU, the kernel-weighted mean of the node-focused network (paper
-// eq. 7), gathers and segment sums of the edge-focused network (eqs. 11–13, 17), a residual add, the
-// MSE loss (eq. 27) and the Adam update.
+// eq. 7), gathers and (weighted) segment sums of the edge-focused network (eqs. 11–13, 17) and of the
+// node network's other message functions (Table 3), a residual add, the MSE loss (eq. 27) and the
+// Adam update.
 //
 // Conventions
 //  - Row-major matrices (nn/tensor.hpp); rows are nodes or edges, columns features.
@@ -73,11 +74,26 @@ void gather_src_forward(Context& ctx, const GraphView& g, MatrixView<const T> x,
 template <class T>
 void gather_src_backward(Context& ctx, const GraphView& g, MatrixView<const T> dy, MatrixView<T> dx);
 
-// y_i = Σ_{e into i} x[e] (x: num_edges × c, y: num_dst × c); backward dx[e] = dy[dst_e] (=).
+// y_i = Σ_{e into i} x[e] (x: num_edges × c, y: num_dst × c); backward dx[e] = dy[dst_e] (=). With
+// per-edge weights w (num_edges; null: all 1): y_i = Σ_{e into i} w_e x[e], dx[e] = w_e dy[dst_e].
+// (The backward without weights is also the gather of destination rows, x[dst_e], and the forward
+// that gather's backward.)
 template <class T>
-void segment_sum_forward(Context& ctx, const GraphView& g, MatrixView<const T> x, MatrixView<T> y);
+void segment_sum_forward(Context& ctx, const GraphView& g, MatrixView<const T> x, MatrixView<T> y,
+                         const T* w = nullptr);
 template <class T>
-void segment_sum_backward(Context& ctx, const GraphView& g, MatrixView<const T> dy, MatrixView<T> dx);
+void segment_sum_backward(Context& ctx, const GraphView& g, MatrixView<const T> dy, MatrixView<T> dx,
+                          const T* w = nullptr);
+
+// Per-edge constants of the message functions (detail/nn_edge_weights.hpp; no gradient flows into
+// them), a: num_edges (=):
+//  GCN's symmetric normalisation a_e = 1/sqrt((d_in(dst_e) + 1)(d_out(src_e) + 1));
+template <class T>
+void gcn_edge_weights(Context& ctx, const GraphView& g, T* a);
+//  the weights of a weighted mean over each node's in-edges, a_e = w_e / Σ_{e' into dst_e} w_e' (0 where
+//  that sum is 0).
+template <class T>
+void normalise_edge_weights(Context& ctx, const GraphView& g, const T* w, T* a);
 
 // Mean squared error over the rows r with mask[r] != 0 (all rows when mask is null) and all columns:
 //   L = Σ (y − t)² / (count · cols),  dy = 2 (y − t) / (count · cols) on those rows, 0 elsewhere (=).
