@@ -1,6 +1,9 @@
 // The MPS step over MPI ranks (include/fgn/distributed_mps.hpp): the operations of
 // detail/mps_ops.hpp on each rank's owned and ghost particles, and the conjugate-gradient recurrence
-// of host/conjugate_gradient.cpp over the ranks' owned rows.
+// of host/conjugate_gradient.cpp over the ranks' owned rows (detail/distributed_ops.hpp), on the
+// backend of the run. The particles travel between ranks through host memory; on the GPU each step
+// uploads the rank's particles once and downloads its own once, and every CG iteration moves only
+// the halo entries and three dot products through the host.
 #include "fgn/distributed_mps.hpp"
 
 #include <algorithm>
@@ -10,6 +13,8 @@
 
 #include "fgn/context.hpp"
 #include "fgn/detail/conjugate_gradient.hpp"
+#include "fgn/detail/distributed_ops.hpp"
+#include "fgn/detail/mps_cuda.hpp"
 #include "fgn/detail/mps_ops.hpp"
 #include "fgn/detail/parallel.hpp"
 #include "fgn/detail/particle_ops.hpp"
@@ -18,28 +23,69 @@
 #include "distributed_share.hpp"
 #include "mps_ops_launchers.hpp"
 
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::distributed::SpmvRowsOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::distributed::CgStartRowsOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::distributed::CgStartSumsRowsOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::distributed::CgUpdateRowsOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::distributed::ResidualRowsOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::distributed::GatherRowsOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::distributed::ScatterRowsOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::distributed::PressureToDoubleOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::distributed::PressureFromDoubleRowsOp)
+
 
 namespace fgn {
 namespace {
 
-// Values of the rows this rank holds but does not own, from the ranks that own them.
+// Values of the rows this rank holds but does not own, from the ranks that own them, in the
+// context's memory space (staged through the host).
 struct Halo {
   std::vector<std::vector<std::uint32_t>> send_rows;  // per rank: my owned rows it wants, in its order
   std::vector<std::vector<std::uint32_t>> recv_rows;  // per rank: my rows it owns, in the same order
-  void exchange(const dist::Communicator& comm, double* v) const {
+  Buffer<std::uint32_t> send_all{MemorySpace::host}, recv_all{MemorySpace::host};  // concatenated, by rank
+  mutable Buffer<double> send_values{MemorySpace::host}, recv_values{MemorySpace::host};
+  mutable std::vector<double> staging;
+
+  // After send_rows and recv_rows are set: their device copies.
+  void upload(Context& ctx) {
+    std::vector<std::uint32_t> all;
+    for (const auto& r : send_rows) all.insert(all.end(), r.begin(), r.end());
+    send_all = Buffer<std::uint32_t>(ctx.space());
+    send_all.copy_from_host(all.data(), all.size(), ctx.stream());
+    send_values = Buffer<double>(all.size(), ctx.space());
+    all.clear();
+    for (const auto& r : recv_rows) all.insert(all.end(), r.begin(), r.end());
+    recv_all = Buffer<std::uint32_t>(ctx.space());
+    recv_all.copy_from_host(all.data(), all.size(), ctx.stream());
+    recv_values = Buffer<double>(all.size(), ctx.space());
+    ctx.synchronize();  // `all` goes out of scope
+  }
+
+  void exchange(Context& ctx, const dist::Communicator& comm, double* v) const {
+    namespace dd = detail::distributed;
+    detail::parallel_for(ctx, send_all.size(), dd::GatherRowsOp{send_all.data(), v, send_values.data()});
+    staging.resize(std::max(send_values.size(), recv_values.size()));
+    send_values.copy_to_host(staging.data(), ctx.stream());
+    ctx.synchronize();
     std::vector<std::vector<std::uint8_t>> send(send_rows.size());
+    std::size_t at = 0;
     for (std::size_t s = 0; s < send_rows.size(); ++s) {
       send[s].resize(send_rows[s].size() * sizeof(double));
-      for (std::size_t k = 0; k < send_rows[s].size(); ++k)
-        std::memcpy(send[s].data() + k * sizeof(double), &v[send_rows[s][k]], sizeof(double));
+      if (!send[s].empty()) std::memcpy(send[s].data(), staging.data() + at, send[s].size());
+      at += send_rows[s].size();
     }
     const auto got = comm.exchange(send);
+    at = 0;
     for (std::size_t s = 0; s < recv_rows.size(); ++s) {
       FGN_EXPECTS(got[s].size() == recv_rows[s].size() * sizeof(double), "distributed MPS: rank ", s, " sent ",
                   got[s].size() / sizeof(double), " halo values, expected ", recv_rows[s].size());
-      for (std::size_t k = 0; k < recv_rows[s].size(); ++k)
-        std::memcpy(&v[recv_rows[s][k]], got[s].data() + k * sizeof(double), sizeof(double));
+      if (!got[s].empty()) std::memcpy(staging.data() + at, got[s].data(), got[s].size());
+      at += recv_rows[s].size();
     }
+    if (at > 0)
+      detail::copy_bytes(recv_values.data(), recv_values.space(), staging.data(), MemorySpace::host,
+                         at * sizeof(double), ctx.stream());
+    detail::parallel_for(ctx, recv_all.size(), dd::ScatterRowsOp{recv_all.data(), recv_values.data(), v});
   }
 };
 
@@ -60,22 +106,68 @@ struct DistributedMpsSolver::Impl {
   Aabb domain;
   int rebalance_every;
   std::unique_ptr<RankShare> share;
-  Context ctx{Backend::cpu};
+  Context ctx;                 // the step's backend
+  Context host{Backend::cpu};  // the whole boundary's placement (RankShare::boundary_all is on the host)
   std::unique_ptr<MovingBoundary> moving;
-  CellGrid boundary_grid{MemorySpace::host}, fluid_grid{MemorySpace::host};
-  NeighborList list_n{MemorySpace::host}, list_star{MemorySpace::host};
-  std::vector<Vec3> x, u, accel, dv;
-  std::vector<ParticleKind> kind;
-  std::vector<float> p, nden, divergence, vals;
-  std::vector<std::uint32_t> id, cols, row_len;
-  std::vector<std::uint8_t> unknown;
-  std::vector<double> diag, rhs, solution;
+  CellGrid boundary_grid, fluid_grid;
+  NeighborList list_n, list_star;
+  // The rank's particles for the step (boundary, own fluid, ghosts): staged on the host, worked on
+  // in the context's memory space.
+  std::vector<Vec3> hx, hu;
+  std::vector<ParticleKind> hkind;
+  std::vector<float> hp, hnden;
+  std::vector<std::uint32_t> hid;
+  Buffer<Vec3> x, u, accel, dv;
+  Buffer<ParticleKind> kind;
+  Buffer<float> p, nden, divergence, vals;
+  Buffer<std::uint32_t> cols, row_len, owned_rows_d;
+  Buffer<std::uint8_t> unknown;
+  Buffer<double> diag, rhs, solution, pd;
+  // The CG's vectors and the rows' shares of its dot products.
+  Buffer<double> r, uu, w, m, nn, z, q, sv, pp, dinv;
+  Buffer<detail::CgSums> terms;
   std::int64_t steps = 0;
   std::unique_ptr<DistributedBookkeeping> book;
   DistributedMpsStats stats;
 
-  Impl(const dist::Communicator& cm, const Scene& s, int axis, int every, const SolverState* saved)
-      : comm(cm), scene(s), settings(s.solver.mps), rebalance_every(every) {
+  Impl(const dist::Communicator& cm, const Scene& s, Backend backend, int axis, int every, const SolverState* saved)
+      : comm(cm),
+        scene(s),
+        settings(s.solver.mps),
+        rebalance_every(every),
+        ctx(backend),
+        boundary_grid(ctx.space()),
+        fluid_grid(ctx.space()),
+        list_n(ctx.space()),
+        list_star(ctx.space()),
+        x(ctx.space()),
+        u(ctx.space()),
+        accel(ctx.space()),
+        dv(ctx.space()),
+        kind(ctx.space()),
+        p(ctx.space()),
+        nden(ctx.space()),
+        divergence(ctx.space()),
+        vals(ctx.space()),
+        cols(ctx.space()),
+        row_len(ctx.space()),
+        owned_rows_d(ctx.space()),
+        unknown(ctx.space()),
+        diag(ctx.space()),
+        rhs(ctx.space()),
+        solution(ctx.space()),
+        pd(ctx.space()),
+        r(ctx.space()),
+        uu(ctx.space()),
+        w(ctx.space()),
+        m(ctx.space()),
+        nn(ctx.space()),
+        z(ctx.space()),
+        q(ctx.space()),
+        sv(ctx.space()),
+        pp(ctx.space()),
+        dinv(ctx.space()),
+        terms(ctx.space()) {
     const float width = distributed_ghost_width_l0 * s.physics.l0;
     if (saved) {
       lattice = saved->lattice;
@@ -91,7 +183,7 @@ struct DistributedMpsSolver::Impl {
       book = std::make_unique<DistributedBookkeeping>(s, 0, 0, &initial);
     }
     c = detail::mps::make_coefficients(s, lattice);
-    moving = std::make_unique<MovingBoundary>(ctx, s, share->boundary_all.size());
+    moving = std::make_unique<MovingBoundary>(host, s, share->boundary_all.size());
     const GridSpec spec = make_grid(domain.min, domain.max, c.re_lap);
     boundary_grid.set_spec(spec);
     fluid_grid.set_spec(spec);
@@ -99,20 +191,11 @@ struct DistributedMpsSolver::Impl {
     book->count(stats, *share, steps, StepHealth{});
   }
 
-  // The boundary at step k's time (moving bodies placed there; every rank its share), binned.
-  void place_boundary(std::int64_t k) {
-    share->place_boundary(ctx, *moving, static_cast<double>(k) * c.dt);
-    bin_boundary();
-  }
+  // The boundary at step k's time (moving bodies placed there; every rank its share).
+  void place_boundary(std::int64_t k) { share->place_boundary(host, *moving, static_cast<double>(k) * c.dt); }
 
-  void bin_boundary() {
-    std::vector<Vec3> bx;
-    bx.reserve(share->boundary_local.size());
-    for (std::uint32_t i : share->boundary_local) bx.push_back(share->boundary_all.position[i]);
-    boundary_grid.bin_async(ctx, {bx.data(), bx.size()}, 0);
-  }
-
-  // The halo of the solver rows [0, ns) whose particles this rank holds but does not own.
+  // The halo of the solver rows [0, ns) whose particles this rank holds but does not own (walls by
+  // their position at x**, ghosts by their sender).
   Halo build_halo(std::uint32_t nb, std::uint32_t nf_own, const std::vector<int>& source,
                   std::vector<std::uint32_t>& owned_rows) const {
     const std::uint32_t nd_local = share->nd_local;
@@ -124,70 +207,66 @@ struct DistributedMpsSolver::Impl {
     std::vector<std::vector<std::uint32_t>> want(ranks);
     std::unordered_map<std::uint32_t, std::uint32_t> row_of_id;
     owned_rows.clear();
-    const std::uint32_t n = static_cast<std::uint32_t>(x.size());
+    const std::uint32_t n = static_cast<std::uint32_t>(hx.size());
     for (std::uint32_t i = nd_local; i < n; ++i) {
-      const std::uint32_t r = i - nd_local;
+      const std::uint32_t row = i - nd_local;
       int owner;
-      if (i < nb) owner = slabs.owner(x[i]);                               // walls: by position
+      if (i < nb) owner = slabs.owner(hx[i]);                              // walls: by position
       else if (i < nb + nf_own) owner = comm.rank();                       // owned fluid
       else owner = source[i - nb - nf_own];                                // ghost fluid: its sender
       if (owner == comm.rank()) {
-        owned_rows.push_back(r);
-        row_of_id.emplace(id[i], r);
+        owned_rows.push_back(row);
+        row_of_id.emplace(hid[i], row);
       } else {
-        want[static_cast<std::size_t>(owner)].push_back(id[i]);
-        h.recv_rows[static_cast<std::size_t>(owner)].push_back(r);
+        want[static_cast<std::size_t>(owner)].push_back(hid[i]);
+        h.recv_rows[static_cast<std::size_t>(owner)].push_back(row);
       }
     }
     std::vector<std::vector<std::uint8_t>> send(ranks);
-    for (std::size_t s = 0; s < ranks; ++s) send[s] = bytes_of(want[s]);
+    for (std::size_t k = 0; k < ranks; ++k) send[k] = bytes_of(want[k]);
     const auto asked = comm.exchange(send);
-    for (std::size_t s = 0; s < ranks; ++s) {
-      const std::size_t k = asked[s].size() / sizeof(std::uint32_t);
-      for (std::size_t j = 0; j < k; ++j) {
+    for (std::size_t k = 0; k < ranks; ++k) {
+      const std::size_t count = asked[k].size() / sizeof(std::uint32_t);
+      for (std::size_t j = 0; j < count; ++j) {
         std::uint32_t wanted;
-        std::memcpy(&wanted, asked[s].data() + j * sizeof(std::uint32_t), sizeof wanted);
+        std::memcpy(&wanted, asked[k].data() + j * sizeof(std::uint32_t), sizeof wanted);
         const auto it = row_of_id.find(wanted);
-        FGN_EXPECTS(it != row_of_id.end(), "distributed MPS: rank ", s, " asked rank ", comm.rank(), " for particle ",
+        FGN_EXPECTS(it != row_of_id.end(), "distributed MPS: rank ", k, " asked rank ", comm.rank(), " for particle ",
                     wanted, ", which it does not own");
-        h.send_rows[s].push_back(it->second);
+        h.send_rows[k].push_back(it->second);
       }
     }
     return h;
   }
 
-  // MpsSolver's recurrence (host/conjugate_gradient.cpp) on the owned rows; the other rows' entries
-  // of x, u and m come from their owners before each product.
-  detail::CgResult solve(const detail::SparseRowsView& a, const std::vector<std::uint32_t>& rows, const Halo& halo,
-                         double* xs) const {
+  // MpsSolver's recurrence (host/conjugate_gradient.cpp) on the owned rows (`rows`, nr of them, in
+  // the context's memory space); the other rows' entries of x, u and m come from their owners before
+  // each product, and the dot products are summed over the ranks.
+  detail::CgResult solve(const detail::SparseRowsView& a, const std::uint32_t* rows, std::uint32_t nr,
+                         const Halo& halo, double* xs) {
+    namespace dd = detail::distributed;
     const std::size_t ns = a.rows;
-    std::vector<double> r(ns, 0), uu(ns, 0), w(ns, 0), m(ns, 0), nn(ns, 0), z(ns, 0), q(ns, 0), s(ns, 0), pp(ns, 0),
-        dinv(ns, 1.0);
-    const detail::CgVectors v{r.data(), uu.data(), w.data(), m.data(), nn.data(), z.data(), q.data(), s.data(),
+    for (Buffer<double>* v : {&r, &uu, &w, &m, &nn, &z, &q, &sv, &pp, &dinv}) {
+      v->resize(ns);
+      v->fill_zero(ctx.stream());
+    }
+    terms.resize(nr);
+    const detail::CgVectors v{r.data(), uu.data(), w.data(), m.data(), nn.data(), z.data(), q.data(), sv.data(),
                               pp.data(), dinv.data(), nullptr, nullptr, nullptr, nullptr};
     const auto spmv = [&](double* in, double* out) {
-      halo.exchange(comm, in);
-      for (std::uint32_t i : rows) out[i] = detail::spmv_row(a, i, in);
+      halo.exchange(ctx, comm, in);
+      detail::parallel_for(ctx, nr, dd::SpmvRowsOp{a, rows, in, out});
     };
+    const auto sums = [&] { return dd::sum_terms(ctx, terms.data(), nr); };
     const double* b = rhs.data();
     spmv(xs, nn.data());
-    double bb = 0, g = 0, d = 0, rr = 0;
-    for (std::uint32_t i : rows) {
-      dinv[i] = settings.cg_jacobi ? 1.0 / a.diag[i] : 1.0;
-      r[i] = b[i] - nn[i];
-      uu[i] = dinv[i] * r[i];
-      bb += b[i] * b[i];
-    }
+    detail::parallel_for(ctx, nr, dd::CgStartRowsOp{v, a, rows, b, settings.cg_jacobi, terms.data()});
+    const double bb = comm.sum(sums().gamma);
     spmv(uu.data(), w.data());
-    for (std::uint32_t i : rows) {
-      m[i] = dinv[i] * w[i];
-      g += r[i] * uu[i];
-      d += w[i] * uu[i];
-      rr += r[i] * r[i];
-    }
-    bb = comm.sum(bb);
+    detail::parallel_for(ctx, nr, dd::CgStartSumsRowsOp{v, rows, terms.data()});
+    detail::CgSums t = sums();
     std::vector<detail::CgScalars> sc(static_cast<std::size_t>(settings.cg_max_iterations) + 2);
-    sc[0] = {comm.sum(g), comm.sum(d), comm.sum(rr), 0.0};
+    sc[0] = {comm.sum(t.gamma), comm.sum(t.delta), comm.sum(t.rho), 0.0};
     const double tol2 = settings.cg_tolerance * settings.cg_tolerance;
     const double threshold2 = settings.cg_relative ? tol2 * bb : tol2;
     int done = sc[0].rho <= threshold2 ? 1 : 0;
@@ -199,22 +278,17 @@ struct DistributedMpsSolver::Impl {
         done = 3;
         break;
       }
-      g = d = rr = 0;
-      for (std::uint32_t i : rows) {
-        const detail::CgSums cs = detail::cg_update_row(v, i, alpha, beta, xs);
-        g += cs.gamma;
-        d += cs.delta;
-        rr += cs.rho;
-      }
+      detail::parallel_for(ctx, nr, dd::CgUpdateRowsOp{v, rows, alpha, beta, xs, terms.data()});
+      t = sums();
       sc[static_cast<std::size_t>(it)].alpha = alpha;
-      sc[static_cast<std::size_t>(it) + 1] = {comm.sum(g), comm.sum(d), comm.sum(rr), 0.0};
+      sc[static_cast<std::size_t>(it) + 1] = {comm.sum(t.gamma), comm.sum(t.delta), comm.sum(t.rho), 0.0};
       ++it;
       if (sc[static_cast<std::size_t>(it)].rho <= threshold2) done = 1;
       else if (it >= settings.cg_max_iterations) done = 2;
     }
     spmv(xs, nn.data());
-    double res2 = 0;
-    for (std::uint32_t i : rows) res2 += (b[i] - nn[i]) * (b[i] - nn[i]);
+    detail::parallel_for(ctx, nr, dd::ResidualRowsOp{rows, b, nn.data(), terms.data()});
+    const double res2 = sums().gamma;
     detail::CgResult out;
     out.iterations = it;
     out.converged = done == 1;
@@ -224,14 +298,16 @@ struct DistributedMpsSolver::Impl {
     return out;
   }
 
+  template <class T>
+  void upload(Buffer<T>& d, const std::vector<T>& h) {
+    d.copy_from_host(h.data(), h.size(), ctx.stream());
+  }
+
   void step() {
+    namespace dd = detail::distributed;
     book->remove_due(*share, steps, domain);
-    if (share->rebalance_when_due(steps, rebalance_every)) {
-      bin_boundary();
-    } else if (moving->active()) {  // the walls, at t^n since the last step, have moved: this rank's again
-      share->select_boundary();
-      bin_boundary();
-    }
+    if (!share->rebalance_when_due(steps, rebalance_every) && moving->active())
+      share->select_boundary();  // the walls, at t^n since the last step, have moved: this rank's again
     book->emit_due(*share, steps);
     std::vector<dist::Particle>& owned = share->owned;
     const std::vector<std::uint32_t>& boundary_local = share->boundary_local;
@@ -247,32 +323,38 @@ struct DistributedMpsSolver::Impl {
     const auto nf_own = static_cast<std::uint32_t>(owned.size());
     const auto nf = static_cast<std::uint32_t>(owned.size() + ghosts.size());
     const std::uint32_t n = nb + nf, nd = share->nd_local, n_solve = n - nd;
-    x.resize(n);
-    u.resize(n);
-    kind.resize(n);
-    p.resize(n);
-    nden.resize(n);
-    id.resize(n);
+    hx.resize(n);
+    hu.resize(n);
+    hkind.resize(n);
+    hp.resize(n);
+    hnden.resize(n);
+    hid.resize(n);
     for (std::uint32_t k = 0; k < nb; ++k) {
       const std::uint32_t i = boundary_local[k];
-      x[k] = boundary_all.position[i];
-      u[k] = boundary_all.velocity[i];
-      kind[k] = boundary_all.kind[i];
-      p[k] = boundary_pressure[k];
-      nden[k] = 0.f;
-      id[k] = i;
+      hx[k] = boundary_all.position[i];
+      hu[k] = boundary_all.velocity[i];
+      hkind[k] = boundary_all.kind[i];
+      hp[k] = boundary_pressure[k];
+      hnden[k] = 0.f;
+      hid[k] = i;
     }
     for (std::uint32_t k = 0; k < nf; ++k) {
-      const dist::Particle& q = k < nf_own ? owned[k] : ghosts[k - nf_own];
-      x[nb + k] = q.x;
-      u[nb + k] = q.u;
-      kind[nb + k] = ParticleKind::fluid;
-      p[nb + k] = q.pressure;
-      nden[nb + k] = q.number_density;
-      id[nb + k] = q.id;
+      const dist::Particle& g = k < nf_own ? owned[k] : ghosts[k - nf_own];
+      hx[nb + k] = g.x;
+      hu[nb + k] = g.u;
+      hkind[nb + k] = ParticleKind::fluid;
+      hp[nb + k] = g.pressure;
+      hnden[nb + k] = g.number_density;
+      hid[nb + k] = g.id;
     }
+    upload(x, hx);
+    upload(u, hu);
+    upload(kind, hkind);
+    upload(p, hp);
+    upload(nden, hnden);
     accel.resize(nf);
     dv.resize(nf);
+    boundary_grid.bin_async(ctx, {x.data(), nb}, 0);
 
     // Step 1: viscosity at xⁿ, advection (owned and ghost fluid alike).
     const Span<const Vec3> fluid_x(x.data() + nb, nf);
@@ -282,12 +364,14 @@ struct DistributedMpsSolver::Impl {
     detail::parallel_for(ctx, nf, detail::mps::ViscosityOp{c, x.data(), u.data(), rows_n, nb, accel.data()});
     detail::parallel_for(ctx, nf, detail::mps::AdvectOp{c.dt, x.data(), u.data(), accel.data(), nb});
     if (moving->active()) {  // the walls to t^{n+1} for everything at x* (this step's share of them)
-      moving->place(ctx, share->boundary_all.position.data(), share->boundary_all.velocity.data(),
+      moving->place(host, share->boundary_all.position.data(), share->boundary_all.velocity.data(),
                     static_cast<double>(steps + 1) * c.dt);
       for (std::uint32_t k = 0; k < nb; ++k) {
-        x[k] = boundary_all.position[boundary_local[k]];
-        u[k] = boundary_all.velocity[boundary_local[k]];
+        hx[k] = boundary_all.position[boundary_local[k]];
+        hu[k] = boundary_all.velocity[boundary_local[k]];
       }
+      detail::copy_bytes(x.data(), x.space(), hx.data(), MemorySpace::host, nb * sizeof(Vec3), ctx.stream());
+      detail::copy_bytes(u.data(), u.space(), hu.data(), MemorySpace::host, nb * sizeof(Vec3), ctx.stream());
       boundary_grid.bin_async(ctx, {x.data(), nb}, 0);
     }
 
@@ -305,8 +389,8 @@ struct DistributedMpsSolver::Impl {
     divergence.resize(n_solve);
     unknown.resize(n_solve);
     detail::parallel_for(ctx, n_solve,
-                         detail::mps::DensityDivergenceOp{c, x.data(), u.data(), star, nd, nden.data(), divergence.data(),
-                                                          unknown.data()});
+                         detail::mps::DensityDivergenceOp{c, x.data(), u.data(), star, nd, nden.data(),
+                                                          divergence.data(), unknown.data()});
 
     // Step 4: the pressure equation's rows, solved over the ranks' owned rows.
     const std::size_t entries = list_star.num_entries();
@@ -316,34 +400,50 @@ struct DistributedMpsSolver::Impl {
     diag.resize(n_solve);
     rhs.resize(n_solve);
     solution.resize(n_solve);
-    const detail::mps::AssembleOp assemble{c,           x.data(),      kind.data(), nden.data(), divergence.data(),
-                                           unknown.data(), star,       nd,          cols.data(), vals.data(),
-                                           row_len.data(), diag.data(), rhs.data()};
-    detail::parallel_for_cpu(n_solve, assemble);
+    const detail::mps::AssembleOp assemble{c,           x.data(),          kind.data(),    nden.data(),
+                                           divergence.data(), unknown.data(), star,       nd,
+                                           cols.data(), vals.data(),       row_len.data(), diag.data(),
+                                           rhs.data()};
+    if (ctx.is_cuda()) {
+      FGN_CUDA_CALL(detail::cuda::assemble_rows(ctx, n_solve, assemble));
+    } else {
+      detail::parallel_for_cpu(n_solve, assemble);
+    }
     detail::parallel_for(ctx, n_solve,
-                         detail::mps::InitialGuessOp{p.data(), unknown.data(), nd, settings.cg_warm_start, solution.data()});
+                         detail::mps::InitialGuessOp{p.data(), unknown.data(), nd, settings.cg_warm_start,
+                                                     solution.data()});
     std::vector<std::uint32_t> owned_rows;
-    const Halo halo = build_halo(nb, nf_own, source, owned_rows);
+    Halo halo = build_halo(nb, nf_own, source, owned_rows);
+    halo.upload(ctx);
+    upload(owned_rows_d, owned_rows);
     const detail::SparseRowsView a{n_solve, star.offsets, row_len.data(), cols.data(), vals.data(), diag.data()};
-    const detail::CgResult cg = solve(a, owned_rows, halo, solution.data());
+    const detail::CgResult cg =
+        solve(a, owned_rows_d.data(), static_cast<std::uint32_t>(owned_rows.size()), halo, solution.data());
 
     // Step 5: pressures (the owners' for the rows held as copies), gradient and correction of the
     // owned fluid.
-    detail::parallel_for(ctx, n_solve, detail::mps::ScatterPressureOp{solution.data(), unknown.data(), nd, p.data()});
-    std::vector<double> pd(n_solve, 0.0);
-    for (std::uint32_t r : owned_rows) pd[r] = p[nd + r];
-    halo.exchange(comm, pd.data());
-    for (const auto& from : halo.recv_rows)
-      for (std::uint32_t r : from) p[nd + r] = static_cast<float>(pd[r]);
+    detail::parallel_for(ctx, n_solve,
+                         detail::mps::ScatterPressureOp{solution.data(), unknown.data(), nd, p.data()});
+    pd.resize(n_solve);
+    detail::parallel_for(ctx, n_solve, dd::PressureToDoubleOp{p.data(), nd, pd.data()});
+    halo.exchange(ctx, comm, pd.data());
+    detail::parallel_for(ctx, halo.recv_all.size(),
+                         dd::PressureFromDoubleRowsOp{halo.recv_all.data(), pd.data(), nd, p.data()});
     detail::parallel_for(ctx, nf_own,
                          detail::mps::PressureGradientOp{c, x.data(), p.data(), star, nb, fluid_row0, accel.data()});
     detail::parallel_for(ctx, nf_own, detail::mps::ApplyPressureOp{c.dt, x.data(), u.data(), accel.data(), nb});
 
+    // The rank's own fluid and boundary pressures back to the host.
+    x.copy_to_host(hx.data(), ctx.stream());
+    u.copy_to_host(hu.data(), ctx.stream());
+    p.copy_to_host(hp.data(), ctx.stream());
+    nden.copy_to_host(hnden.data(), ctx.stream());
+    ctx.synchronize();
     for (std::uint32_t k = 0; k < nf_own; ++k) {
-      owned[k].x = x[nb + k];
-      owned[k].u = u[nb + k];
-      owned[k].pressure = p[nb + k];
-      owned[k].number_density = nden[nb + k];
+      owned[k].x = hx[nb + k];
+      owned[k].u = hu[nb + k];
+      owned[k].pressure = hp[nb + k];
+      owned[k].number_density = hnden[nb + k];
     }
     // Health over every rank: a bad step is undone on all of them.
     const StepHealth health = step_health(comm, owned, scene.solver.max_speed, book->guard, false);
@@ -356,7 +456,7 @@ struct DistributedMpsSolver::Impl {
                                            max_speed, std::isfinite(max_speed) ? " m/s, above solver.max_speed" : ")"),
                             steps + 1);
     }
-    for (std::uint32_t k = 0; k < nb; ++k) boundary_pressure[k] = p[k];
+    for (std::uint32_t k = 0; k < nb; ++k) boundary_pressure[k] = hp[k];
     dist::migrate(comm, share->slabs, owned);
     steps += 1;
     book->count(stats, *share, steps, health);
@@ -366,12 +466,12 @@ struct DistributedMpsSolver::Impl {
   }
 };
 
-DistributedMpsSolver::DistributedMpsSolver(const dist::Communicator& comm, const Scene& scene, int axis,
-                                           int rebalance_every)
-    : impl_(std::make_unique<Impl>(comm, scene, axis, rebalance_every, nullptr)) {}
-DistributedMpsSolver::DistributedMpsSolver(const dist::Communicator& comm, const Scene& scene, const SolverState& state,
+DistributedMpsSolver::DistributedMpsSolver(const dist::Communicator& comm, const Scene& scene, Backend backend,
                                            int axis, int rebalance_every)
-    : impl_(std::make_unique<Impl>(comm, scene, axis, rebalance_every, &state)) {}
+    : impl_(std::make_unique<Impl>(comm, scene, backend, axis, rebalance_every, nullptr)) {}
+DistributedMpsSolver::DistributedMpsSolver(const dist::Communicator& comm, const Scene& scene, const SolverState& state,
+                                           Backend backend, int axis, int rebalance_every)
+    : impl_(std::make_unique<Impl>(comm, scene, backend, axis, rebalance_every, &state)) {}
 SolverState DistributedMpsSolver::state() const {
   return impl_->share->state(impl_->steps, impl_->book->removed(), impl_->lattice, impl_->domain);
 }

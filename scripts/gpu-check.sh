@@ -50,6 +50,13 @@ if has test; then
 elif has cudatest; then
   step cuda_tests 300 "$work/tests.log" build-gpu/tests/fgn_tests --gtest_filter='*Cuda*'
   grep -E '^\[  (PASSED|FAILED)|FAILED  \]' "$work/tests.log" | tail -15 | tee -a "$summary"
+  # The distributed solvers' CUDA tests: one process, and two ranks sharing the card where MPI is installed.
+  step cuda_mpi_tests_1 200 "$work/tests.log" build-gpu/tests/fgn_mpi_tests --gtest_filter='*Cuda*'
+  if command -v mpirun >/dev/null; then
+    step cuda_mpi_tests_2 200 "$work/tests.log" env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
+      mpirun -np 2 --oversubscribe build-gpu/tests/fgn_mpi_tests --gtest_filter='*Cuda*'
+  fi
+  grep -E '^\[  (PASSED|FAILED)|FAILED  \]' "$work/tests.log" | tail -6 | tee -a "$summary"
 fi
 
 if has sanitize && command -v compute-sanitizer >/dev/null; then

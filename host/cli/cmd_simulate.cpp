@@ -316,8 +316,6 @@ struct DistributedFiles {
 int run_distributed(const SimulateOptions& o, const Scene& scene, const std::string& solver,
                     const std::string& model_path, Backend backend, const dist::Communicator& comm,
                     const DistributedFiles& files, const Checkpoint* resumed) {
-  FGN_EXPECTS(backend == Backend::cpu || solver == "fgn", "fgn simulate under mpirun (", comm.size(),
-              " ranks): the distributed MPS solver runs on the CPU backend so far (--backend cpu)");
   const std::string& out = files.out;
   const std::string& log_path = files.log;
   std::unique_ptr<DistributedMpsSolver> mps;
@@ -334,8 +332,8 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
            [f]() -> const dist::StepStats& { return f->last_stats(); },
            [f]() -> const HostParticles& { return f->boundary(); }, [] { return std::string(); }, [] { return std::string(); }, ""};
   } else {
-    mps = resumed ? std::make_unique<DistributedMpsSolver>(comm, scene, resumed->state)
-                  : std::make_unique<DistributedMpsSolver>(comm, scene);
+    mps = resumed ? std::make_unique<DistributedMpsSolver>(comm, scene, resumed->state, backend)
+                  : std::make_unique<DistributedMpsSolver>(comm, scene, backend);
     DistributedMpsSolver* m = mps.get();
     m->set_guard(o.guard);
     run = {[m] { m->step(); }, [m] { return m->steps_taken(); }, [m] { return m->time(); },

@@ -6,8 +6,8 @@
 // particles within that depth (the chain of the graphs, message-passing layers, number density and
 // gradient). One ghost exchange and one migration per step.
 //
-// Emitters let fluid in, sinks drain it and guard mode slows runaway particles as in the single-
-// process run. Not yet: moving boundaries, device buffers in the exchanges.
+// Emitters let fluid in, sinks drain it, moving boundaries move and guard mode slows runaway
+// particles as in the single-process run. Not yet: device buffers in the exchanges.
 #pragma once
 
 #include <cstdint>

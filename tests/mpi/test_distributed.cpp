@@ -118,8 +118,11 @@ TEST(Distributed, MigrationNeitherLosesNorDuplicates) {
   for (int round = 0; round < 20; ++round) {
     for (Particle& p : mine) p.x.x += jump(rng);
     migrate(comm, slabs, mine);
-    for (const Particle& p : mine) ASSERT_EQ(slabs.owner(p.x), comm.rank());
-    ASSERT_EQ(comm.sum(static_cast<std::uint64_t>(mine.size())), total);
+    // EXPECT, not ASSERT: a rank that left the test early would leave the others waiting in a collective.
+    std::size_t misplaced = 0;
+    for (const Particle& p : mine) misplaced += slabs.owner(p.x) != comm.rank() ? 1 : 0;
+    EXPECT_EQ(misplaced, 0u) << "round " << round;
+    EXPECT_EQ(comm.sum(static_cast<std::uint64_t>(mine.size())), total) << "round " << round;
     if (round == 10) {  // rebalance on the shifted distribution
       x.clear();
       for (const Particle& p : mine) x.push_back(p.x);
@@ -234,7 +237,7 @@ TEST(DistributedMps, EqualsTheSingleRankSolver) {
   const HostParticles initial = build_particles(scene);
   Context ctx(Backend::cpu);
   MpsSolver single(ctx, scene, initial);
-  DistributedMpsSolver multi(comm, scene, 0, 25);  // rebalanced twice on the way
+  DistributedMpsSolver multi(comm, scene, Backend::cpu, 0, 25);  // rebalanced twice on the way
   const Gap g = run_both(comm, single, multi, initial, 60);
   EXPECT_GT(multi.last_stats().cg_iterations, 0);
   EXPECT_TRUE(multi.last_stats().cg_converged);
@@ -254,7 +257,7 @@ TEST(DistributedMps, RebalancesOnDrift) {
   const HostParticles initial = build_particles(scene);
   Context ctx(Backend::cpu);
   MpsSolver single(ctx, scene, initial);
-  DistributedMpsSolver multi(comm, scene, 0, 0);
+  DistributedMpsSolver multi(comm, scene, Backend::cpu, 0, 0);
   EXPECT_EQ(multi.last_stats().rebalances, 1u);  // the first share
   double worst = 0;
   for (int k = 0; k < 150; ++k) {
@@ -310,7 +313,7 @@ TEST(DistributedSinks, DrainAsTheSingleRankSolvers) {
   Context ctx(Backend::cpu);
   {
     MpsSolver single(ctx, scene, initial);
-    DistributedMpsSolver multi(comm, scene, 0, 25);
+    DistributedMpsSolver multi(comm, scene, Backend::cpu, 0, 25);
     const Gap g = run_both(comm, single, multi, initial, 40);
     EXPECT_GT(multi.last_stats().drained, 0u);
     EXPECT_EQ(multi.last_stats().drained, single.last_stats().drained);
@@ -345,7 +348,7 @@ TEST(DistributedEmitters, LetInAsTheSingleRankSolvers) {
   Context ctx(Backend::cpu);
   {
     MpsSolver single(ctx, scene, initial);
-    DistributedMpsSolver multi(comm, scene, 0, 25);
+    DistributedMpsSolver multi(comm, scene, Backend::cpu, 0, 25);
     const Gap g = run_both(comm, single, multi, initial, 40);
     EXPECT_EQ(multi.last_stats().emitted, 4u * 36u);  // a layer of 12 x 3 every 0.025 s from t = 0
     EXPECT_EQ(multi.last_stats().emitted, single.last_stats().emitted);
@@ -395,7 +398,7 @@ TEST(DistributedMovingBoundaries, MoveAsInTheSingleRankSolvers) {
   Context ctx(Backend::cpu);
   {
     MpsSolver single(ctx, scene, initial);
-    DistributedMpsSolver multi(comm, scene, 0, 25);
+    DistributedMpsSolver multi(comm, scene, Backend::cpu, 0, 25);
     const Gap g = run_both(comm, single, multi, initial, 60);
     EXPECT_EQ(boundary_gap(single, multi), 0.0);
     if (g.root) {
@@ -452,7 +455,7 @@ TEST(DistributedGuard, SlowsRunawayParticlesAsTheSingleRankSolvers) {
   Context ctx(Backend::cpu);
   {
     MpsSolver single(ctx, scene, initial);
-    DistributedMpsSolver multi(comm, scene, 0, 25), strict(comm, scene, 0, 25);
+    DistributedMpsSolver multi(comm, scene, Backend::cpu, 0, 25), strict(comm, scene, Backend::cpu, 0, 25);
     expect_guarded_alike(comm, single, multi, strict, initial, 2.f);
   }
   const std::string path = std::string(FGN_SOURCE_DIR) + "/models/fgn_default.h5";
@@ -485,6 +488,32 @@ TEST(DistributedFgnCuda, AgreesWithTheCpuRun) {
   EXPECT_LT(worst, 1e-4);
 }
 
+// Each rank's MPS step on the GPU (ranks sharing one card): the same run as the single-process CUDA
+// solver's and as the distributed CPU run's.
+TEST(DistributedMpsCuda, AgreesWithTheSingleProcessAndTheCpuRuns) {
+  FGN_REQUIRE_CUDA();
+  const Communicator comm = Communicator::world();
+  const Scene scene = parse_scene(dam_json, "dam.json");
+  const HostParticles initial = build_particles(scene);
+  Context ctx(Backend::cuda);
+  MpsSolver single(ctx, scene, initial);
+  DistributedMpsSolver gpu(comm, scene, Backend::cuda, 0, 25), cpu(comm, scene, Backend::cpu, 0, 25);
+  const Gap g = run_both(comm, single, gpu, initial, 60);  // rebalanced twice on the way
+  for (int k = 0; k < 60; ++k) cpu.step();
+  EXPECT_TRUE(gpu.last_stats().cg_converged);
+  EXPECT_EQ(gpu.last_stats().fluid, cpu.last_stats().fluid);
+  const std::vector<Particle> a = cpu.gather_fluid(), b = gpu.gather_fluid();
+  if (!g.root) return;
+  EXPECT_GT(g.moved, 0.02);  // the front has moved
+  EXPECT_LT(g.x, 1e-4) << "against the single-process CUDA solver";
+  ASSERT_EQ(a.size(), b.size());
+  double worst = 0;
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    ASSERT_EQ(a[k].id, b[k].id);
+    worst = std::max(worst, static_cast<double>(norm(a[k].x - b[k].x)));
+  }
+  EXPECT_LT(worst, 1e-4) << "against the distributed CPU run";
+}
 }  // namespace
 }  // namespace fgn::dist
 
