@@ -92,18 +92,21 @@ void RankShare::place_boundary(Context& host, const MovingBoundary& moving, doub
 
 void RankShare::select_boundary() {
   const float lo = slabs.lo(comm.rank()) - ghost_width, hi = slabs.hi(comm.rank()) + ghost_width;
-  std::vector<float> old_pressure(boundary_all.size(), 0.f);
-  for (std::size_t k = 0; k < boundary_local.size(); ++k) old_pressure[boundary_local[k]] = boundary_pressure[k];
+  // Both selections list indices in increasing order, so the kept pressures follow by a merge.
+  const std::vector<std::uint32_t> old_local = std::move(boundary_local);
+  const std::vector<float> old_pressure = std::move(boundary_pressure);
   boundary_local.clear();
+  boundary_pressure.clear();
   nd_local = 0;
+  std::size_t k = 0;
   for (std::size_t i = 0; i < boundary_all.size(); ++i) {  // dummy then wall, as boundary_all
     const float a = dist::axis_coordinate(boundary_all.position[i], axis);
     if (a < lo || a >= hi) continue;
+    while (k < old_local.size() && old_local[k] < i) ++k;
     boundary_local.push_back(static_cast<std::uint32_t>(i));
+    boundary_pressure.push_back(k < old_local.size() && old_local[k] == i ? old_pressure[k] : 0.f);
     if (boundary_all.kind[i] == ParticleKind::dummy) ++nd_local;
   }
-  boundary_pressure.assign(boundary_local.size(), 0.f);
-  for (std::size_t k = 0; k < boundary_local.size(); ++k) boundary_pressure[k] = old_pressure[boundary_local[k]];
 }
 
 RankShare::Removed RankShare::remove_outside(const Aabb& domain, const std::vector<Sink>& sinks) {

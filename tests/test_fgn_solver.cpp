@@ -301,6 +301,50 @@ TEST(FgnSolver, RolloutFallsUnderGravityOnTheCpu) {
   EXPECT_LT(dz / static_cast<double>(n), -1e-3);
 }
 
+// The untrained model with the advection and pressure nets' message function replaced (paper
+// Table 3; fresh weights of the same seed), its pressures about 1 kPa, so that the pressure net
+// moves the particles visibly in a few steps.
+nn::FgnModel model_with_message(nn::NetworkConfig::Message message) {
+  nn::FgnModel m = test::untrained_model(0.05f, 11);
+  for (nn::NetRole r : {nn::NetRole::advection, nn::NetRole::pressure}) {
+    nn::NetworkConfig c = nn::default_config(r);
+    c.message = message;
+    m.slot(r) = nn::new_net(r, c, nn::default_cutoff(r), 11);
+    for (float& sd : m.slot(r)->output_std) sd = r == nn::NetRole::pressure ? 300.f : 1e-3f;
+  }
+  m.slot(nn::NetRole::pressure)->output_mean[0] = 1000.f;  // positive pressures (negative ones are clamped to 0)
+  return m;
+}
+
+// A model of each message function drives the simulator; they are different functions.
+TEST(FgnSolver, StepsWithEveryMessageFunction) {
+  const auto kernel = rollout(Backend::cpu, model_with_message(nn::NetworkConfig::Message::kernel), 20);
+  for (const auto m : {nn::NetworkConfig::Message::mean, nn::NetworkConfig::Message::gcn,
+                       nn::NetworkConfig::Message::gn}) {
+    SCOPED_TRACE(nn::to_string(m));
+    const auto x = rollout(Backend::cpu, model_with_message(m), 20);
+    double differ = 0;
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      ASSERT_TRUE(std::isfinite(x[i].x) && std::isfinite(x[i].y) && std::isfinite(x[i].z));
+      differ = std::max(differ, static_cast<double>(norm(x[i] - kernel[i])));
+    }
+    EXPECT_GT(differ, 1e-7);  // mean 4e-7 m, gcn 5e-6 m, gn 4e-4 m from the kernel's
+  }
+}
+
+TEST(FgnSolverCuda, MessageFunctionsAgreeWithCpu) {
+  FGN_REQUIRE_CUDA();
+  for (const auto m : {nn::NetworkConfig::Message::mean, nn::NetworkConfig::Message::gcn,
+                       nn::NetworkConfig::Message::gn}) {
+    const nn::FgnModel model = model_with_message(m);
+    const auto a = rollout(Backend::cpu, model, 10), b = rollout(Backend::cuda, model, 10);
+    ASSERT_EQ(a.size(), b.size());
+    double worst = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) worst = std::max(worst, static_cast<double>(norm(a[i] - b[i])));
+    EXPECT_LT(worst, 1e-4) << nn::to_string(m);
+  }
+}
+
 TEST(FgnSolverCuda, StepsAgreeWithCpu) {
   FGN_REQUIRE_CUDA();
   nn::FgnModel m = test::untrained_model(0.05f, 11);
