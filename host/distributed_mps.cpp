@@ -126,6 +126,7 @@ struct DistributedMpsSolver::Impl {
   // The CG's vectors and the rows' shares of its dot products.
   Buffer<double> r, uu, w, m, nn, z, q, sv, pp, dinv;
   Buffer<detail::CgSums> terms;
+  bool boundary_binned = false;  // the boundary grid holds this share's boundary
   std::int64_t steps = 0;
   std::unique_ptr<DistributedBookkeeping> book;
   DistributedMpsStats stats;
@@ -306,8 +307,10 @@ struct DistributedMpsSolver::Impl {
   void step() {
     namespace dd = detail::distributed;
     book->remove_due(*share, steps, domain);
-    if (!share->rebalance_when_due(steps, rebalance_every) && moving->active())
+    const bool rebalanced = share->rebalance_when_due(steps, rebalance_every);
+    if (!rebalanced && moving->active())
       share->select_boundary();  // the walls, at t^n since the last step, have moved: this rank's again
+    const bool rebin = rebalanced || moving->active() || !boundary_binned;
     book->emit_due(*share, steps);
     std::vector<dist::Particle>& owned = share->owned;
     const std::vector<std::uint32_t>& boundary_local = share->boundary_local;
@@ -354,7 +357,10 @@ struct DistributedMpsSolver::Impl {
     upload(nden, hnden);
     accel.resize(nf);
     dv.resize(nf);
-    boundary_grid.bin_async(ctx, {x.data(), nb}, 0);
+    if (rebin) {  // a static boundary is binned once per share (the grid keeps its own sorted copy)
+      boundary_grid.bin_async(ctx, {x.data(), nb}, 0);
+      boundary_binned = true;
+    }
 
     // Step 1: viscosity at xⁿ, advection (owned and ghost fluid alike).
     const Span<const Vec3> fluid_x(x.data() + nb, nf);
