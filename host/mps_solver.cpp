@@ -15,7 +15,6 @@
 #include <limits>
 
 #include "fgn/detail/conjugate_gradient.hpp"
-#include "fgn/detail/mps_cuda.hpp"
 #include "fgn/detail/mps_ops.hpp"
 #include "fgn/detail/parallel.hpp"
 #include "fgn/detail/particle_ops.hpp"
@@ -206,11 +205,7 @@ struct MpsSolver::Impl {
                                            divergence.data(), unknown.data(), star, first_solve,
                                            cols.data(), vals.data(), row_len.data(), diag.data(),
                                            rhs.data()};
-    if (ctx.is_cuda()) {
-      FGN_CUDA_CALL(detail::cuda::assemble_rows(ctx, n_solve, assemble));
-    } else {
-      detail::parallel_for_cpu(n_solve, assemble);
-    }
+    detail::mps::assemble_rows(ctx, n_solve, assemble);
     detail::parallel_for(ctx, n_solve,
                          detail::mps::InitialGuessOp{ps.pressure.data(), unknown.data(), first_solve,
                                                      settings.cg_warm_start, solution.data()});

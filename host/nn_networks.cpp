@@ -310,9 +310,11 @@ namespace {
 
 // The edges' weights a node network reads, by its message function: the kernel's (the batch's),
 // 1 for `mean` (held in cache.ones), GCN's normalisation for `gcn` and the kernel weights normalised
-// over each node's in-edges for `gn` (both in cache.coef, made afresh for every batch).
+// over each node's in-edges for `gn` (both in cache.coef, made by the forward pass for its batch;
+// the backward pass, `fresh` false, reads the forward's).
 template <class T>
-GraphBatch<T> with_message_weights(Context& ctx, const NetworkConfig& c, const GraphBatch<T>& b, NetworkCache<T>& cache) {
+GraphBatch<T> with_message_weights(Context& ctx, const NetworkConfig& c, const GraphBatch<T>& b, NetworkCache<T>& cache,
+                                   bool fresh = true) {
   if (c.kind != NetworkConfig::Kind::node || c.message == NetworkConfig::Message::kernel) return b;
   const std::uint32_t edges = b.graph.num_edges;
   GraphBatch<T> out = b;
@@ -326,11 +328,14 @@ GraphBatch<T> with_message_weights(Context& ctx, const NetworkConfig& c, const G
     out.edge_weight = cache.ones.data();
     return out;
   }
-  cache.coef.resize(edges);
-  if (c.message == NetworkConfig::Message::gcn) {
-    gcn_edge_weights<T>(ctx, b.graph, cache.coef.data());
-  } else {
-    normalise_edge_weights<T>(ctx, b.graph, b.edge_weight, cache.coef.data());
+  FGN_EXPECTS(fresh || cache.coef.size() == edges, "network backward: the cache holds another batch's edge weights");
+  if (fresh) {
+    cache.coef.resize(edges);
+    if (c.message == NetworkConfig::Message::gcn) {
+      gcn_edge_weights<T>(ctx, b.graph, cache.coef.data());
+    } else {
+      normalise_edge_weights<T>(ctx, b.graph, b.edge_weight, cache.coef.data());
+    }
   }
   out.edge_weight = cache.coef.data();
   return out;
@@ -540,7 +545,7 @@ void Network<T>::infer(Context& ctx, const T* params, const GraphBatch<T>& batch
 template <class T>
 void Network<T>::backward(Context& ctx, const T* params, const GraphBatch<T>& batch, NetworkCache<T>& cache,
                           MatrixView<const T> dout, T* grad) const {
-  const GraphBatch<T> b = with_message_weights(ctx, config_, batch, cache);
+  const GraphBatch<T> b = with_message_weights(ctx, config_, batch, cache, false);
   // The forward's matrices are re-identified by running the same slot sequence; backward's scratch
   // comes after them.
   Slots<T> fwd{cache, space_};

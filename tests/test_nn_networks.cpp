@@ -129,6 +129,24 @@ TEST(NnNetworks, NodeNetworkGradientsMatchFiniteDifferences) {
   check_gradients(small_config(NetworkConfig::Kind::node, 0, true), 5);  // encoder–decoder only
 }
 
+// A node network's outputs for every node of g (features feat, edge weights w), on the CPU; its
+// inference pass must give the same bits.
+std::vector<double> node_outputs(const NetworkConfig& config, const std::vector<double>& params, const TestGraph& g,
+                                 const std::vector<double>& feat, const std::vector<double>& w) {
+  GraphBatch<double> b;
+  b.graph = g.view();
+  b.edge_weight = w.data();
+  b.features = {feat.data(), g.n, static_cast<std::uint32_t>(config.inputs)};
+  b.output_rows = g.n;
+  Context ctx(Backend::cpu);
+  NetworkCache<double> cache(MemorySpace::host), scratch(MemorySpace::host);
+  Matrix<double> out(MemorySpace::host), inferred(MemorySpace::host);
+  Network<double>(config, MemorySpace::host).forward(ctx, params.data(), b, out, &cache);
+  Network<double>(config, MemorySpace::host).infer(ctx, params.data(), b, inferred, scratch);
+  EXPECT_EQ(std::memcmp(inferred.data(), out.data(), out.size() * sizeof(double)), 0) << "infer and forward";
+  return out.buffer().to_host();
+}
+
 // GraphSAGE's mean aggregator (paper Table 3): the gradients, and the edges' weights ignored (the
 // output equals the kernel network's on a graph whose weights are all 1).
 TEST(NnNetworks, MeanMessageNetworkGradientsAndWeights) {
@@ -143,18 +161,7 @@ TEST(NnNetworks, MeanMessageNetworkGradientsAndWeights) {
   const auto pf = initial_parameters(c, 12);
   const std::vector<double> params(pf.begin(), pf.end());
   const auto run = [&](const NetworkConfig& config, const std::vector<double>& w) {
-    GraphBatch<double> b;
-    b.graph = g.view();
-    b.edge_weight = w.data();
-    b.features = {feat.data(), g.n, static_cast<std::uint32_t>(c.inputs)};
-    b.output_rows = g.n;
-    Context ctx(Backend::cpu);
-    NetworkCache<double> cache(MemorySpace::host), scratch(MemorySpace::host);
-    Matrix<double> out(MemorySpace::host), inferred(MemorySpace::host);
-    Network<double>(config, MemorySpace::host).forward(ctx, params.data(), b, out, &cache);
-    Network<double>(config, MemorySpace::host).infer(ctx, params.data(), b, inferred, scratch);
-    EXPECT_EQ(std::memcmp(inferred.data(), out.data(), out.size() * sizeof(double)), 0) << "infer and forward";
-    return out.buffer().to_host();
+    return node_outputs(config, params, g, feat, w);
   };
   NetworkConfig kernel = c;
   kernel.message = NetworkConfig::Message::kernel;
@@ -212,19 +219,7 @@ TEST(NnNetworks, MessageFunctionsDifferAndReadTheirWeights) {
     NetworkConfig c = base;
     c.message = m;
     const auto pf = initial_parameters(c, 22);
-    const std::vector<double> params(pf.begin(), pf.end());
-    GraphBatch<double> b;
-    b.graph = g.view();
-    b.edge_weight = w.data();
-    b.features = {feat.data(), g.n, static_cast<std::uint32_t>(c.inputs)};
-    b.output_rows = g.n;
-    Context ctx(Backend::cpu);
-    NetworkCache<double> cache(MemorySpace::host), scratch(MemorySpace::host);
-    Matrix<double> out(MemorySpace::host), inferred(MemorySpace::host);
-    Network<double>(c, MemorySpace::host).forward(ctx, params.data(), b, out, &cache);
-    Network<double>(c, MemorySpace::host).infer(ctx, params.data(), b, inferred, scratch);
-    EXPECT_EQ(std::memcmp(inferred.data(), out.data(), out.size() * sizeof(double)), 0) << "infer and forward";
-    return out.buffer().to_host();
+    return node_outputs(c, std::vector<double>(pf.begin(), pf.end()), g, feat, w);
   };
   const auto max_diff = [](const std::vector<double>& a, const std::vector<double>& b) {
     double d = 0;
