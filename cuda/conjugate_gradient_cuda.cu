@@ -2,7 +2,8 @@
 // Per iteration: spmv_kernel (a warp per row) and update_kernel (the fused vector updates and the three
 // dot products). Dot products are reduced deterministically: each block writes its partial sums, the
 // last block to finish adds them in block order (no floating-point atomics), so a rerun on the same
-// input gives bit-identical pressures.
+// input gives bit-identical pressures. sum_terms (the distributed solve's and the training residual's
+// sums) adds per-block partials in block order in the same way.
 #include <cub/block/block_reduce.cuh>
 
 #include "cuda_check.cuh"
@@ -177,6 +178,62 @@ void cg_residual_async(Context& ctx, const SparseRowsView& a, const double* b, c
   spmv_async(stream, a, x, v.n, nullptr);
   residual_kernel<<<grid_size(a.rows, threads), threads, 0, stream>>>(a.rows, b, v);
   FGN_CUDA_CHECK_LAUNCH(stream);
+}
+
+// detail::sum_terms: per-block partials over a grid-stride split, then one thread adds them in block
+// order.
+namespace {
+
+constexpr unsigned sum_threads = 256;
+constexpr unsigned sum_max_blocks = 512;
+
+using SumReduce = cub::BlockReduce<double, sum_threads>;
+
+// Block b sums the terms k ≡ b·threads + t (mod gridDim·threads) of its threads, component by
+// component, into partial[b].
+__global__ void __launch_bounds__(sum_threads) sum_terms_kernel(const CgSums* __restrict__ terms, std::uint32_t n,
+                                                                CgSums* __restrict__ partial) {
+  __shared__ typename SumReduce::TempStorage temp;
+  double g = 0, d = 0, r = 0;
+  const std::size_t stride = static_cast<std::size_t>(gridDim.x) * sum_threads;
+  for (std::size_t k = static_cast<std::size_t>(blockIdx.x) * sum_threads + threadIdx.x; k < n; k += stride) {
+    g += terms[k].gamma;
+    d += terms[k].delta;
+    r += terms[k].rho;
+  }
+  const double bg = SumReduce(temp).Sum(g);
+  __syncthreads();
+  const double bd = SumReduce(temp).Sum(d);
+  __syncthreads();
+  const double br = SumReduce(temp).Sum(r);
+  if (threadIdx.x == 0) partial[blockIdx.x] = {bg, bd, br, 0.0};
+}
+
+__global__ void sum_partials_kernel(const CgSums* __restrict__ partial, unsigned blocks, CgSums* __restrict__ out) {
+  CgSums s;
+  for (unsigned b = 0; b < blocks; ++b) {
+    s.gamma += partial[b].gamma;
+    s.delta += partial[b].delta;
+    s.rho += partial[b].rho;
+  }
+  *out = s;
+}
+
+}  // namespace
+
+CgSums sum_terms(Context& ctx, const CgSums* terms, std::uint32_t n) {
+  CgSums host;
+  if (n == 0) return host;
+  cudaStream_t s = to_stream(ctx.stream());
+  const unsigned blocks = std::min(grid_size(n, sum_threads), sum_max_blocks);
+  auto* partial = static_cast<CgSums*>(ctx.scratch((blocks + 1) * sizeof(CgSums)));
+  sum_terms_kernel<<<blocks, sum_threads, 0, s>>>(terms, n, partial);
+  FGN_CUDA_CHECK_LAUNCH(s);
+  sum_partials_kernel<<<1, 1, 0, s>>>(partial, blocks, partial + blocks);
+  FGN_CUDA_CHECK_LAUNCH(s);
+  FGN_CUDA_CHECK(cudaMemcpyAsync(&host, partial + blocks, sizeof(CgSums), cudaMemcpyDeviceToHost, s));
+  FGN_CUDA_CHECK(cudaStreamSynchronize(s));
+  return host;
 }
 
 }  // namespace fgn::detail::cuda

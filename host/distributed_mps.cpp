@@ -257,7 +257,7 @@ struct DistributedMpsSolver::Impl {
       halo.exchange(ctx, comm, in);
       detail::parallel_for(ctx, nr, dd::SpmvRowsOp{a, rows, in, out});
     };
-    const auto sums = [&] { return dd::sum_terms(ctx, terms.data(), nr); };
+    const auto sums = [&] { return detail::sum_terms(ctx, terms.data(), nr); };
     const double* b = rhs.data();
     spmv(xs, nn.data());
     detail::parallel_for(ctx, nr, dd::CgStartRowsOp{v, a, rows, b, settings.cg_jacobi, terms.data()});

@@ -1,4 +1,5 @@
-// Metrics of DESIGN.md §6 (include/fgn/evaluation.hpp), on the CPU.
+// Metrics of DESIGN.md §6 (include/fgn/evaluation.hpp), on the CPU, and the pressure equation of a
+// state on either backend (PressureEquationBuffers).
 #include "fgn/evaluation.hpp"
 
 #include <algorithm>
@@ -11,8 +12,14 @@
 #include "fgn/detail/conjugate_gradient.hpp"
 #include "fgn/detail/mps_ops.hpp"
 #include "fgn/detail/parallel.hpp"
+#include "fgn/detail/pressure_residual_ops.hpp"
 #include "fgn/error.hpp"
 #include "fgn/neighbor_search.hpp"
+#include "mps_ops_launchers.hpp"
+
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::residual::NodePressureOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::residual::ResidualRowOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::residual::AddResidualGradientOp)
 
 namespace fgn {
 
@@ -170,34 +177,134 @@ FieldMetrics field_metrics(const Scene& scene, const LatticeConstants& lattice, 
   return m;
 }
 
+struct PressureEquationBuffers::Impl {
+  Context& ctx;
+  std::uint32_t first = 0, rows = 0;
+  Buffer<Vec3> x, u;
+  Buffer<ParticleKind> kind;
+  CellGrid grid;
+  NeighborList list;
+  Buffer<float> n, div, vals;
+  Buffer<std::uint8_t> unknown;
+  Buffer<std::uint32_t> cols, row_len;
+  Buffer<double> diag, b;
+  // The residual term's work arrays.
+  Buffer<double> p, e;
+  Buffer<std::int32_t> row_of;
+  Buffer<detail::CgSums> terms;
+
+  explicit Impl(Context& c)
+      : ctx(c), x(c.space()), u(c.space()), kind(c.space()), grid(c.space()), list(c.space()), n(c.space()),
+        div(c.space()), vals(c.space()), unknown(c.space()), cols(c.space()), row_len(c.space()), diag(c.space()),
+        b(c.space()), p(c.space()), e(c.space()), row_of(c.space()), terms(c.space()) {}
+
+  detail::SparseRowsView matrix() const {
+    return {rows, list.offsets().data(), row_len.data(), cols.data(), vals.data(), diag.data()};
+  }
+};
+
+PressureEquationBuffers::PressureEquationBuffers(Context& ctx) : impl_(std::make_unique<Impl>(ctx)) {}
+PressureEquationBuffers::~PressureEquationBuffers() = default;
+PressureEquationBuffers::PressureEquationBuffers(PressureEquationBuffers&&) noexcept = default;
+PressureEquationBuffers& PressureEquationBuffers::operator=(PressureEquationBuffers&&) noexcept = default;
+std::size_t PressureEquationBuffers::rows() const { return impl_->rows; }
+
+void PressureEquationBuffers::assemble(const Scene& scene, const LatticeConstants& lattice,
+                                       const HostParticles& particles) {
+  FGN_EXPECTS(particles.is_sorted_by_kind(), "assemble_pressure_equation: particles must be ordered dummy, wall, fluid");
+  Impl& m = *impl_;
+  Context& ctx = m.ctx;
+  const ParticleCounts counts = particles.counts();
+  m.first = static_cast<std::uint32_t>(counts.dummy);
+  m.rows = static_cast<std::uint32_t>(particles.size() - m.first);
+  const detail::mps::Coefficients c = detail::mps::make_coefficients(scene, lattice);
+  const detail::StreamHandle s = ctx.stream();
+  m.x.copy_from_host(particles.position.data(), particles.size(), s);
+  m.u.copy_from_host(particles.velocity.data(), particles.size(), s);
+  m.kind.copy_from_host(particles.kind.data(), particles.size(), s);
+  m.n.resize(particles.size());
+  m.n.fill_zero(s);
+  m.div.resize(m.rows);
+  m.unknown.resize(m.rows);
+  m.row_len.resize(m.rows);
+  m.diag.resize(m.rows);
+  m.b.resize(m.rows);
+  if (m.rows == 0) {
+    ctx.synchronize();
+    return;
+  }
+  Vec3 lo, hi;
+  particles.bounds(lo, hi);
+  m.grid.set_spec(make_grid(lo, hi, c.re_lap));
+  m.grid.bin_async(ctx, m.x.view(), 0);
+  find_neighbors(ctx, {Span<const Vec3>(m.x.data() + m.first, m.rows), m.first}, c.re_lap, {&m.grid}, m.list);
+  const std::size_t entries = std::max<std::size_t>(1, m.list.num_entries());
+  m.vals.resize(entries);
+  m.cols.resize(entries);
+  const detail::mps::NeighborRows nbr{m.list.offsets().data(), m.list.indices().data()};
+  detail::parallel_for(ctx, m.rows, detail::mps::DensityDivergenceOp{c, m.x.data(), m.u.data(), nbr, m.first,
+                                                                     m.n.data(), m.div.data(), m.unknown.data()});
+  detail::mps::assemble_rows(ctx, m.rows,
+                             detail::mps::AssembleOp{c, m.x.data(), m.kind.data(), m.n.data(), m.div.data(),
+                                                     m.unknown.data(), nbr, m.first, m.cols.data(), m.vals.data(),
+                                                     m.row_len.data(), m.diag.data(), m.b.data()});
+  ctx.synchronize();
+}
+
+PressureEquation PressureEquationBuffers::to_host() const {
+  const Impl& m = *impl_;
+  PressureEquation eq;
+  eq.first = m.first;
+  eq.row_len = m.row_len.to_host();
+  eq.diag = m.diag.to_host();
+  eq.b = m.b.to_host();
+  eq.unknown = m.unknown.to_host();
+  if (m.rows > 0) {
+    const auto off = m.list.offsets();
+    eq.offsets.resize(m.rows + 1);
+    detail::copy_bytes(eq.offsets.data(), MemorySpace::host, off.data(), m.ctx.space(),
+                       eq.offsets.size() * sizeof(std::uint32_t), nullptr);
+    eq.cols = m.cols.to_host();
+    eq.vals = m.vals.to_host();
+  }
+  return eq;
+}
+
+double PressureEquationBuffers::residual_term(Span<const std::uint32_t> node_particle, const float* out,
+                                              float out_mean, float out_std, double alpha, float* dout) {
+  Impl& m = *impl_;
+  Context& ctx = m.ctx;
+  const auto nodes = static_cast<std::uint32_t>(node_particle.size());
+  if (m.rows == 0) return 0.0;
+  const detail::StreamHandle s = ctx.stream();
+  m.p.resize(m.rows);
+  m.p.fill_zero(s);
+  m.e.resize(m.rows);
+  m.row_of.resize(std::max<std::uint32_t>(1, nodes));
+  m.terms.resize(m.rows);
+  namespace dr = detail::residual;
+  detail::parallel_for(ctx, nodes, dr::NodePressureOp{node_particle.data(), out, m.unknown.data(), m.first, m.rows,
+                                                      out_mean, out_std, m.p.data(), m.row_of.data()});
+  const detail::SparseRowsView a = m.matrix();
+  detail::parallel_for(ctx, m.rows, dr::ResidualRowOp{a, m.unknown.data(), m.b.data(), m.p.data(), m.e.data(),
+                                                      m.terms.data()});
+  const detail::CgSums sums = detail::sum_terms(ctx, m.terms.data(), m.rows);
+  const double rr = sums.gamma, bb = sums.delta;
+  if (!(bb > 0)) return 0.0;
+  if (dout) {
+    detail::parallel_for(ctx, nodes, dr::AddResidualGradientOp{a, m.e.data(), m.row_of.data(),
+                                                               2.0 * alpha * out_std / bb, dout});
+    ctx.synchronize();
+  }
+  return rr / bb;
+}
+
 PressureEquation assemble_pressure_equation(const Scene& scene, const LatticeConstants& lattice,
                                             const HostParticles& particles) {
-  FGN_EXPECTS(particles.is_sorted_by_kind(), "assemble_pressure_equation: particles must be ordered dummy, wall, fluid");
-  const ParticleCounts counts = particles.counts();
-  PressureEquation eq;
-  eq.first = static_cast<std::uint32_t>(counts.dummy);
-  const auto rows = static_cast<std::uint32_t>(particles.size() - eq.first);
-  if (rows == 0) return eq;
-  const detail::mps::Coefficients c = detail::mps::make_coefficients(scene, lattice);
   Context ctx(Backend::cpu);
-  const NeighborList list = rows_of(ctx, particles, eq.first, c.re_lap);
-  eq.offsets.assign(list.offsets().data(), list.offsets().data() + rows + 1);
-  const detail::mps::NeighborRows nbr{eq.offsets.data(), list.indices().data()};
-  std::vector<float> n(particles.size(), 0.f), div(rows, 0.f);
-  eq.vals.resize(std::max<std::size_t>(1, list.num_entries()));
-  eq.cols.resize(eq.vals.size());
-  eq.unknown.assign(rows, 0);
-  eq.row_len.resize(rows);
-  eq.diag.resize(rows);
-  eq.b.resize(rows);
-  const Vec3* pos = particles.position.data();
-  detail::parallel_for_cpu(rows, detail::mps::DensityDivergenceOp{c, pos, particles.velocity.data(), nbr, eq.first,
-                                                                  n.data(), div.data(), eq.unknown.data()});
-  detail::parallel_for_cpu(rows, detail::mps::AssembleOp{c, pos, particles.kind.data(), n.data(), div.data(),
-                                                         eq.unknown.data(), nbr, eq.first, eq.cols.data(),
-                                                         eq.vals.data(), eq.row_len.data(), eq.diag.data(),
-                                                         eq.b.data()});
-  return eq;
+  PressureEquationBuffers eq(ctx);
+  eq.assemble(scene, lattice, particles);
+  return eq.to_host();
 }
 
 std::size_t PressureEquation::unknowns() const {

@@ -331,13 +331,12 @@ struct Trainer {
   ft::Standardizer in, outs;
   double residual_weight = 0.0;  // TrainSettings::residual_weight (pressure net)
   double residual = 0.0;         // ‖A p̂ − b‖²/‖b‖² of the last step (with a residual weight)
-  std::vector<float> host_out, host_dout;
-  std::vector<std::uint32_t> host_nodes;
+  PressureEquationBuffers equation;
 
   Trainer(Context& c, const TrainingData& d, nn::NetModel& n)
       : ctx(c), data(d), net(n), network(n.config, c.space()), builder(c, d, n), sample(c.space()),
         cache(c.space()), out(c.space()), dout(c.space()), params(c.space()), grad(c.space()), m(c.space()),
-        v(c.space()), loss(1, c.space()) {
+        v(c.space()), loss(1, c.space()), equation(c) {
     params.copy_from_host(net.parameters.data(), net.parameters.size());
     grad.resize(params.size());
     m.resize(params.size());
@@ -368,29 +367,22 @@ struct Trainer {
     return l;
   }
 
-  // The physics term of the pressure net's loss (add_pressure_residual_term) on frame f of scene k,
-  // for the outputs of the forward pass just run; with `learn` its gradient is added to dout. The
-  // equation is assembled on the host at the frame's state (x**, u**), as evaluate_network does; on
-  // the CUDA backend the outputs come to the host and the gradient goes back (a round trip per step).
+  // The physics term of the pressure net's loss on frame f of scene k (PressureEquationBuffers), for
+  // the outputs of the forward pass just run; with `learn` its gradient is added to dout. The equation
+  // is assembled at the frame's state (x**, u**), as evaluate_network does, in the context's memory.
   double residual_term(std::size_t k, std::size_t f, bool learn) {
     const TrainingData::Scene& scene = data.scenes[k];
     const LabelFrame& fr = scene.frames[f];
     const IntermediateStates st = intermediate_states(fr, scene.info.physics.dt);
     const HostParticles all = with_fluid(scene.boundary, Span<const Vec3>(st.x_2star.data(), fr.fluid()),
                                          Span<const Vec3>(st.v_2star.data(), fr.fluid()));
-    const PressureEquation eq = assemble_pressure_equation(scene_of(scene.info), scene.info.lattice, all);
-    ctx.synchronize();
-    host_out = out.buffer().to_host();
-    host_nodes = sample.graph.node_particle.to_host();
+    equation.assemble(scene_of(scene.info), scene.info.lattice, all);
     const std::size_t rows = sample.output_rows;
-    FGN_EXPECTS(host_out.size() >= rows && host_nodes.size() >= rows, "pressure residual term: ", rows,
-                " output rows, ", host_out.size(), " outputs, ", host_nodes.size(), " nodes");
-    if (learn) host_dout = dout.buffer().to_host();
-    const double r = add_pressure_residual_term(eq, Span<const std::uint32_t>(host_nodes.data(), rows),
-                                                Span<const float>(host_out.data(), rows), net.output_mean[0],
-                                                net.output_std[0], residual_weight, learn ? host_dout.data() : nullptr);
-    if (learn) dout.buffer().copy_from_host(host_dout.data(), host_dout.size(), ctx.stream());
-    return r;
+    FGN_EXPECTS(out.rows() >= rows && sample.graph.node_particle.size() >= rows, "pressure residual term: ", rows,
+                " output rows, ", out.rows(), " outputs, ", sample.graph.node_particle.size(), " nodes");
+    return equation.residual_term(Span<const std::uint32_t>(sample.graph.node_particle.data(), rows), out.data(),
+                                  net.output_mean[0], net.output_std[0], residual_weight,
+                                  learn ? dout.data() : nullptr);
   }
 };
 
@@ -419,29 +411,6 @@ void write_checkpoint(const std::string& path, const nn::NetModel& net, const Tr
 }
 
 }  // namespace
-
-double add_pressure_residual_term(const PressureEquation& eq, Span<const std::uint32_t> node_particle,
-                                  Span<const float> out, float out_mean, float out_std, double alpha, float* dout) {
-  FGN_EXPECTS(node_particle.size() == out.size(), "pressure residual term: ", out.size(), " outputs for ",
-              node_particle.size(), " nodes");
-  const std::size_t rows = eq.rows();
-  // p̂ per solver row (0 on unknowns without a node), and the solver row of every node (-1: none).
-  std::vector<double> p(rows, 0.0), grad(dout ? rows : 0, 0.0);
-  std::vector<std::int64_t> row_of(out.size(), -1);
-  for (std::size_t k = 0; k < out.size(); ++k) {
-    const std::uint32_t i = node_particle[k];
-    if (i < eq.first || i - eq.first >= rows || !eq.unknown[i - eq.first]) continue;
-    const std::size_t r = i - eq.first;
-    p[r] = static_cast<double>(out[k]) * out_std + out_mean;
-    row_of[k] = static_cast<std::int64_t>(r);
-  }
-  const double value = eq.relative_residual_squared(p.data(), dout ? grad.data() : nullptr);
-  if (dout) {
-    for (std::size_t k = 0; k < out.size(); ++k)
-      if (row_of[k] >= 0) dout[k] += static_cast<float>(alpha * grad[static_cast<std::size_t>(row_of[k])] * out_std);
-  }
-  return value;
-}
 
 nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSettings& st,
                            const std::function<void(const EpochReport&)>& on_epoch) {

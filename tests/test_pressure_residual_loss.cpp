@@ -1,7 +1,9 @@
 // The pressure-equation term of the pressure net's loss (TrainSettings::residual_weight): the
 // assembled equation is symmetric on its unknowns and its relative residual behaves as it must under
 // scaling, the gradient of ‖A p − b‖²/‖b‖² and of the training term against central finite
-// differences, and training with the term against training without it.
+// differences, the training term (PressureEquationBuffers) against the host products, and training
+// with the term against training without it; on the GPU, the assembly, the term and training against
+// the CPU.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -11,6 +13,8 @@
 #include <random>
 #include <utility>
 
+#include "fgn/buffer.hpp"
+#include "fgn/context.hpp"
 #include "fgn/dataset.hpp"
 #include "fgn/error.hpp"
 #include "fgn/evaluation.hpp"
@@ -147,51 +151,124 @@ TEST(PressureEquation, GradientOfTheRelativeResidualMatchesFiniteDifferences) {
   EXPECT_EQ(eq.relative_residual_squared(x.data()), base);
 }
 
-TEST(PressureEquation, TrainingTermGradientMatchesFiniteDifferencesOfTheOutputs) {
-  // Network outputs (standardised, float) for the unknowns in a shuffled node order, plus a node on a
-  // free-surface particle (no gradient) and an unknown without a node (p̂ = 0).
-  const PressureFrame& fr = tank_frame();
-  const PressureEquation eq = assemble_pressure_equation(fr.scene, fr.lattice, fr.state);
-  const float mean = 800.f, sd = 600.f;
+// Network outputs (standardised, float) for the unknowns of `eq` in a shuffled node order, plus a node
+// on a free-surface particle (no gradient) and an unknown without a node (p̂ = 0).
+struct NodeOutputs {
   std::vector<std::uint32_t> nodes;
-  std::uint32_t surface = 0;
+  std::vector<float> out;
+  std::uint32_t surface = 0;  // the free-surface node's particle
+  std::uint32_t missing = 0;  // the unknown without a node
+};
+
+NodeOutputs node_outputs(const PressureEquation& eq, const std::vector<float>& p, float mean, float sd) {
+  NodeOutputs no;
   bool skipped = false;
   for (std::uint32_t r = 0; r < eq.rows(); ++r) {
     if (eq.unknown[r]) {
-      if (!skipped) skipped = true;  // the first unknown gets no node
-      else nodes.push_back(eq.first + r);
+      if (!skipped) {
+        skipped = true;
+        no.missing = eq.first + r;
+      } else {
+        no.nodes.push_back(eq.first + r);
+      }
     } else {
-      surface = eq.first + r;
+      no.surface = eq.first + r;
     }
   }
-  nodes.push_back(surface);
+  no.nodes.push_back(no.surface);
   std::mt19937 rng(7);
-  std::shuffle(nodes.begin(), nodes.end(), rng);
+  std::shuffle(no.nodes.begin(), no.nodes.end(), rng);
   std::normal_distribution<float> noise(0.f, 0.02f);
-  std::vector<float> out(nodes.size());
-  for (std::size_t k = 0; k < nodes.size(); ++k) out[k] = (fr.p[nodes[k]] - mean) / sd + noise(rng);
+  no.out.resize(no.nodes.size());
+  for (std::size_t k = 0; k < no.nodes.size(); ++k) no.out[k] = (p[no.nodes[k]] - mean) / sd + noise(rng);
+  return no;
+}
+
+// The training term on a backend: the equation assembled there, the nodes, outputs and gradient in its memory.
+struct TermOn {
+  Context ctx;
+  PressureEquationBuffers eq;
+  Buffer<std::uint32_t> nodes;
+  Buffer<float> out, dout;
+  TermOn(Backend b, const PressureFrame& fr, const NodeOutputs& no)
+      : ctx(b), eq(ctx), nodes(Buffer<std::uint32_t>::from_host(no.nodes, ctx.space())),
+        out(Buffer<float>::from_host(no.out, ctx.space())), dout(ctx.space()) {
+    eq.assemble(fr.scene, fr.lattice, fr.state);
+  }
+  // R for the outputs o; with `grad` (its starting values), α dR/dout is added to it.
+  double term(const std::vector<float>& o, float mean, float sd, double alpha, std::vector<float>* grad) {
+    out.copy_from_host(o.data(), o.size());
+    if (grad) dout.copy_from_host(grad->data(), grad->size());
+    const double r = eq.residual_term(nodes.view(), out.data(), mean, sd, alpha, grad ? dout.data() : nullptr);
+    if (grad) *grad = dout.to_host();
+    return r;
+  }
+};
+
+TEST(PressureEquation, TrainingTermIsTheRelativeResidualOfTheScatteredPressures) {
+  const PressureFrame& fr = tank_frame();
+  const PressureEquation eq = assemble_pressure_equation(fr.scene, fr.lattice, fr.state);
+  const float mean = 800.f, sd = 600.f;
+  const NodeOutputs no = node_outputs(eq, fr.p, mean, sd);
+  TermOn cpu(Backend::cpu, fr, no);
+  // The buffers hold the equation assemble_pressure_equation returns.
+  const PressureEquation copy = cpu.eq.to_host();
+  EXPECT_EQ(copy.first, eq.first);
+  EXPECT_EQ(copy.offsets, eq.offsets);
+  EXPECT_EQ(copy.row_len, eq.row_len);
+  for (std::uint32_t r = 0; r < eq.rows(); ++r)  // the entries of each row (the gaps between rows are unused)
+    for (std::uint32_t k = eq.offsets[r]; k < eq.offsets[r] + eq.row_len[r]; ++k) {
+      EXPECT_EQ(copy.cols[k], eq.cols[k]);
+      EXPECT_EQ(copy.vals[k], eq.vals[k]);
+    }
+  EXPECT_EQ(copy.diag, eq.diag);
+  EXPECT_EQ(copy.b, eq.b);
+  // R and its gradient are PressureEquation::relative_residual_squared of p̂ on the solver rows (the
+  // host products, which do not rely on the symmetry), chained through p̂ = out · sd + mean.
+  std::vector<double> x(eq.rows(), 0.0), grad(eq.rows());
+  for (std::size_t k = 0; k < no.nodes.size(); ++k) {
+    const std::uint32_t r = no.nodes[k] - eq.first;
+    if (eq.unknown[r]) x[r] = static_cast<double>(no.out[k]) * sd + mean;
+  }
+  const double reference = eq.relative_residual_squared(x.data(), grad.data());
   const double alpha = 0.5;
-  std::vector<float> dout(nodes.size(), 0.f), added(nodes.size(), 0.25f);
-  const Span<const std::uint32_t> nv(nodes.data(), nodes.size());
-  const double value = add_pressure_residual_term(eq, nv, {out.data(), out.size()}, mean, sd, alpha, dout.data());
+  std::vector<float> dout(no.nodes.size(), 0.f);
+  const double value = cpu.term(no.out, mean, sd, alpha, &dout);
+  EXPECT_NEAR(value, reference, 1e-12 * reference);
+  double gmax = 0;
+  for (double g : grad) gmax = std::max(gmax, std::abs(g) * alpha * sd);
+  ASSERT_GT(gmax, 0.0);
+  for (std::size_t k = 0; k < no.nodes.size(); ++k) {
+    const std::uint32_t r = no.nodes[k] - eq.first;
+    EXPECT_NEAR(dout[k], alpha * grad[r] * sd, 1e-6 * gmax) << "node " << k;
+  }
+}
+
+TEST(PressureEquation, TrainingTermGradientMatchesFiniteDifferencesOfTheOutputs) {
+  const PressureFrame& fr = tank_frame();
+  const PressureEquation eq = assemble_pressure_equation(fr.scene, fr.lattice, fr.state);
+  const float mean = 800.f, sd = 600.f;
+  const NodeOutputs no = node_outputs(eq, fr.p, mean, sd);
+  TermOn cpu(Backend::cpu, fr, no);
+  const double alpha = 0.5;
+  std::vector<float> dout(no.nodes.size(), 0.f), added(no.nodes.size(), 0.25f);
+  const double value = cpu.term(no.out, mean, sd, alpha, &dout);
   EXPECT_GT(value, 0.0);
-  const auto term = [&](const std::vector<float>& o) {
-    return add_pressure_residual_term(eq, nv, {o.data(), o.size()}, mean, sd, alpha, nullptr);
-  };
-  EXPECT_EQ(term(out), value);
+  const auto term = [&](const std::vector<float>& o) { return cpu.term(o, mean, sd, alpha, nullptr); };
+  EXPECT_EQ(term(no.out), value);
   // The term adds to the gradient already there (the MSE's).
-  add_pressure_residual_term(eq, nv, {out.data(), out.size()}, mean, sd, alpha, added.data());
-  for (std::size_t k = 0; k < nodes.size(); ++k) EXPECT_EQ(added[k], 0.25f + dout[k]);
+  cpu.term(no.out, mean, sd, alpha, &added);
+  for (std::size_t k = 0; k < no.nodes.size(); ++k) EXPECT_EQ(added[k], 0.25f + dout[k]);
   double gmax = 0;
   for (float d : dout) gmax = std::max(gmax, std::abs(static_cast<double>(d)));
   ASSERT_GT(gmax, 0.0);
-  for (std::size_t k = 0; k < nodes.size(); ++k) {
-    if (nodes[k] == surface) {
+  for (std::size_t k = 0; k < no.nodes.size(); ++k) {
+    if (no.nodes[k] == no.surface) {
       EXPECT_EQ(dout[k], 0.f);
       continue;
     }
     if (k % 7 != 0) continue;
-    std::vector<float> op = out, om = out;
+    std::vector<float> op = no.out, om = no.out;
     op[k] += 0.01f;
     om[k] -= 0.01f;
     // The actual (float-rounded) step; R is quadratic, so the difference quotient is exact up to rounding.
@@ -199,6 +276,45 @@ TEST(PressureEquation, TrainingTermGradientMatchesFiniteDifferencesOfTheOutputs)
     const double fd = alpha * (term(op) - term(om)) / step;
     EXPECT_NEAR(static_cast<double>(dout[k]), fd, 1e-5 * gmax) << "node " << k;
   }
+}
+
+TEST(PressureEquationCuda, AssemblyAndTrainingTermAgreeWithCpu) {
+  FGN_REQUIRE_CUDA();
+  const PressureFrame& fr = tank_frame();
+  const PressureEquation eq = assemble_pressure_equation(fr.scene, fr.lattice, fr.state);
+  const float mean = 800.f, sd = 600.f;
+  const NodeOutputs no = node_outputs(eq, fr.p, mean, sd);
+  TermOn cpu(Backend::cpu, fr, no), gpu(Backend::cuda, fr, no);
+  // The same rows: each row's entries as a set (the searches may list neighbours in another order).
+  const PressureEquation g = gpu.eq.to_host();
+  ASSERT_EQ(g.rows(), eq.rows());
+  EXPECT_EQ(g.unknown, eq.unknown);
+  for (std::uint32_t r = 0; r < eq.rows(); ++r) {
+    ASSERT_EQ(g.row_len[r], eq.row_len[r]) << "row " << r;
+    std::map<std::uint32_t, float> a, b;
+    for (std::uint32_t k = 0; k < eq.row_len[r]; ++k) {
+      a[eq.cols[eq.offsets[r] + k]] = eq.vals[eq.offsets[r] + k];
+      b[g.cols[g.offsets[r] + k]] = g.vals[g.offsets[r] + k];
+    }
+    ASSERT_EQ(a.size(), b.size()) << "row " << r;
+    for (const auto& [c, v] : a) {
+      ASSERT_EQ(b.count(c), 1u) << "row " << r << ", column " << c;
+      EXPECT_NEAR(b[c], v, 1e-6f * std::abs(v)) << "row " << r << ", column " << c;
+    }
+    EXPECT_NEAR(g.diag[r], eq.diag[r], 1e-6 * std::abs(eq.diag[r])) << "row " << r;
+    EXPECT_NEAR(g.b[r], eq.b[r], 1e-5 * std::abs(eq.b[r]) + 1e-6 * eq.rhs_norm() / std::sqrt(eq.rows())) << "row " << r;
+  }
+  const double alpha = 0.5;
+  std::vector<float> dc(no.nodes.size(), 0.f), dg(no.nodes.size(), 0.f);
+  const double vc = cpu.term(no.out, mean, sd, alpha, &dc), vg = gpu.term(no.out, mean, sd, alpha, &dg);
+  EXPECT_NEAR(vg, vc, 1e-5 * vc);
+  double gmax = 0;
+  for (float d : dc) gmax = std::max(gmax, std::abs(static_cast<double>(d)));
+  for (std::size_t k = 0; k < dc.size(); ++k) EXPECT_NEAR(dg[k], dc[k], 1e-4 * gmax) << "node " << k;
+  // A rerun on the GPU gives the same bits (fixed-order sums).
+  std::vector<float> again(no.nodes.size(), 0.f);
+  EXPECT_EQ(gpu.term(no.out, mean, sd, alpha, &again), vg);
+  EXPECT_EQ(again, dg);
 }
 
 // MPS labels of the tank, every step for 40 steps.
@@ -281,6 +397,26 @@ TEST(TrainingPressureResidual, LowersTheToleranceOfThePrediction) {
               train_phys, held_mse, held_phys);
   EXPECT_LT(train_phys, 0.93 * train_mse);
   EXPECT_LT(held_phys, 1.02 * held_mse);
+}
+
+TEST(TrainingPressureResidualCuda, TrainsAsOnTheCpu) {
+  // Two epochs with the term on both backends: the same losses and residuals up to the float
+  // rounding the runs accumulate (the GPU's reductions add in another order).
+  FGN_REQUIRE_CUDA();
+  const TrainingData data = load_training_data({tank_dataset()});
+  TrainSettings st = pressure_settings(2);
+  st.residual_weight = 1.0;
+  Context cpu(Backend::cpu), gpu(Backend::cuda);
+  std::vector<EpochReport> rc, rg;
+  train_network(cpu, data, st, [&](const EpochReport& r) { rc.push_back(r); });
+  train_network(gpu, data, st, [&](const EpochReport& r) { rg.push_back(r); });
+  ASSERT_EQ(rc.size(), rg.size());
+  for (std::size_t e = 0; e < rc.size(); ++e) {
+    EXPECT_NEAR(rg[e].train_loss, rc[e].train_loss, 0.02 * rc[e].train_loss) << "epoch " << e;
+    EXPECT_NEAR(rg[e].holdout_loss, rc[e].holdout_loss, 0.02 * rc[e].holdout_loss) << "epoch " << e;
+    EXPECT_NEAR(rg[e].train_residual, rc[e].train_residual, 0.02 * rc[e].train_residual) << "epoch " << e;
+    EXPECT_NEAR(rg[e].holdout_residual, rc[e].holdout_residual, 0.02 * rc[e].holdout_residual) << "epoch " << e;
+  }
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 // Metrics of DESIGN.md §6 (paper §4.2): the asymmetric Chamfer distance (eq. 28), the velocity
 // divergence (eq. 29) and density deviation (eq. 30) of a fluid state, and the relative residual of a
-// pressure field in the MPS pressure equation (eq. 32). All run on the CPU (post-processing).
+// pressure field in the MPS pressure equation (eq. 32). All run on the CPU (post-processing), except
+// PressureEquationBuffers, the same equation in a context's memory for the pressure net's training.
 //
 // Divergence and number density use the MPS operators of the solvers (detail/mps_ops.hpp,
 // DensityDivergenceOp) at re_n with wall and dummy particles as neighbours:
@@ -10,9 +11,11 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "fgn/context.hpp"
 #include "fgn/mps_constants.hpp"
 #include "fgn/particles.hpp"
 #include "fgn/scene.hpp"
@@ -84,8 +87,40 @@ struct PressureEquation {
   PressureResidual residual(Span<const float> p) const;
 };
 
+// The MPS pressure equation of one state in the memory of a context (either backend), in
+// PressureEquation's layout, and the pressure net's residual loss term on it
+// (add_pressure_residual_term in training.hpp, detail/pressure_residual_ops.hpp): a training step on
+// the GPU assembles and evaluates it there, and its outputs and their gradient stay on the device.
+class PressureEquationBuffers {
+ public:
+  explicit PressureEquationBuffers(Context& ctx);
+  ~PressureEquationBuffers();
+  PressureEquationBuffers(PressureEquationBuffers&&) noexcept;
+  PressureEquationBuffers& operator=(PressureEquationBuffers&&) noexcept;
+
+  // Assembles the equation at the state (x**, u**) of `particles` (on the host, ordered dummy, wall,
+  // fluid) with the solver's operators: number density, divergence and unknowns
+  // (DensityDivergenceOp at re_lap), then the rows (AssembleOp).
+  void assemble(const Scene& scene, const LatticeConstants& lattice, const HostParticles& particles);
+  std::size_t rows() const;
+  // A copy in host memory.
+  PressureEquation to_host() const;
+
+  // From standardised network outputs `out` (one per node; node k is particle node_particle[k]),
+  // p̂ = out · out_std + out_mean on the unknown rows (0 on unknowns without a node): returns
+  // R = ‖A p̂ − b‖²/‖b‖² (0 when b = 0) and, where `dout` is given, adds α dR/dout to it. node_particle,
+  // out and dout are in the context's memory. Synchronises.
+  double residual_term(Span<const std::uint32_t> node_particle, const float* out, float out_mean, float out_std,
+                       double alpha, float* dout);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 // Assembles the MPS pressure equation at the state (x**, u**) of `particles` (ordered dummy, wall,
-// fluid) with the solver's operators (number density, divergence, unknowns, AssembleOp), on the CPU.
+// fluid) with the solver's operators (number density, divergence, unknowns, AssembleOp), on the CPU:
+// PressureEquationBuffers' assembly, in host memory.
 PressureEquation assemble_pressure_equation(const Scene& scene, const LatticeConstants& lattice,
                                             const HostParticles& particles);
 

@@ -32,8 +32,9 @@ struct TrainSettings {
   // Pressure net only: weight α of the physics term of the loss, L = MSE + α ‖A p̂ − b‖²/‖b‖², with
   // A p = b the frame's MPS pressure equation (eq. 32) at its state (x**, u**) over the pressure
   // unknowns and p̂ the de-standardised prediction (unclamped; 0 on unknowns that are not nodes).
-  // The equation is assembled on the host every step; on the CUDA backend the outputs and the
-  // gradient make a round trip through host memory. 0: the standardised MSE alone.
+  // The equation is assembled every step in the training context's memory (PressureEquationBuffers,
+  // evaluation.hpp): on the GPU the outputs and their gradient stay on the device. 0: the
+  // standardised MSE alone.
   double residual_weight = 0.0;
   std::string checkpoint;         // written after every epoch (empty: none)
   bool resume = false;            // continue from `checkpoint`
@@ -78,14 +79,6 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
 // [first, last) of every scene given as fractions of its frame count.
 double evaluate_loss(Context& ctx, const TrainingData& data, const nn::NetModel& net, float l0, double first,
                      double last);
-
-// The physics term of the pressure net's loss on one frame (TrainSettings::residual_weight): from the
-// network's standardised outputs `out` (one per node), p̂ = out · out_std + out_mean scattered to the
-// particles node_particle[k] (0 on the other unknowns), returns R = ‖A p̂ − b‖²/‖b‖² in `eq` and adds
-// α dR/dout_k = α · 2 (Aᵀ(A p̂ − b))_k / ‖b‖² · out_std to dout[k] (nodes that are not unknowns get 0;
-// without `dout` only R is computed).
-double add_pressure_residual_term(const PressureEquation& eq, Span<const std::uint32_t> node_particle,
-                                  Span<const float> out, float out_mean, float out_std, double alpha, float* dout);
 
 // The errors of a network on one frame, in physical units (paper Table 2, DESIGN.md §6).
 struct NetFrameError {

@@ -17,6 +17,7 @@
 #include "fgn/buffer.hpp"
 #include "fgn/config.hpp"
 #include "fgn/context.hpp"
+#include "fgn/detail/runtime.hpp"
 
 namespace fgn::detail {
 
@@ -136,5 +137,32 @@ class ConjugateGradient {
   Buffer<double> partials_;
   Buffer<unsigned int> counter_;
 };
+
+}  // namespace fgn::detail
+
+namespace fgn::detail::cuda {
+// Σ_k terms[k] (each component), added on the device in a fixed order; the result is written to
+// the host (synchronises the context's stream). cuda/conjugate_gradient_cuda.cu.
+CgSums sum_terms(Context& ctx, const CgSums* terms, std::uint32_t n);
+}  // namespace fgn::detail::cuda
+
+namespace fgn::detail {
+
+// Σ_k terms[k] (terms in the context's memory), each component summed in k order on the CPU (as a
+// sequential loop would) and in a fixed order on the GPU: a rerun gives the same bits. Synchronises.
+inline CgSums sum_terms(Context& ctx, const CgSums* terms, std::uint32_t n) {
+  if (ctx.is_cuda()) {
+    CgSums out;
+    FGN_CUDA_CALL(out = cuda::sum_terms(ctx, terms, n));
+    return out;
+  }
+  CgSums s;
+  for (std::uint32_t k = 0; k < n; ++k) {
+    s.gamma += terms[k].gamma;
+    s.delta += terms[k].delta;
+    s.rho += terms[k].rho;
+  }
+  return s;
+}
 
 }  // namespace fgn::detail

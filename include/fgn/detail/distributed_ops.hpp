@@ -2,8 +2,9 @@
 // backend, each over a list of a rank's rows: the matrix-vector product and the recurrence of
 // detail/conjugate_gradient.hpp on the rows a rank owns, and the gather and scatter of the halo
 // entries it exchanges with the other ranks. Each row's share of the dot products is written out
-// (terms[k]) and summed by sum_terms in row order, so a run's sums do not depend on the backend's
-// threads. (Their CUDA launchers: cuda/distributed_cuda.cu, declared where they are called.)
+// (terms[k]) and summed by detail::sum_terms (conjugate_gradient.hpp) in row order, so a run's sums
+// do not depend on the backend's threads. (Their CUDA launchers: cuda/distributed_cuda.cu, declared
+// where they are called.)
 #pragma once
 
 #include <cstdint>
@@ -112,32 +113,5 @@ struct PressureFromDoubleRowsOp {
     p[first + r] = static_cast<float>(pd[r]);
   }
 };
-
-}  // namespace fgn::detail::distributed
-
-namespace fgn::detail::cuda {
-// Σ_k terms[k] (each component), added on the device in a fixed order; the result is written to
-// the host (synchronises the context's stream).
-CgSums sum_terms(Context& ctx, const CgSums* terms, std::uint32_t n);
-}  // namespace fgn::detail::cuda
-
-namespace fgn::detail::distributed {
-
-// Σ_k terms[k], each component summed in k order on the CPU (as a sequential loop would) and in a
-// fixed order on the GPU. Synchronises.
-inline CgSums sum_terms(Context& ctx, const CgSums* terms, std::uint32_t n) {
-  if (ctx.is_cuda()) {
-    CgSums out;
-    FGN_CUDA_CALL(out = cuda::sum_terms(ctx, terms, n));
-    return out;
-  }
-  CgSums s;
-  for (std::uint32_t k = 0; k < n; ++k) {
-    s.gamma += terms[k].gamma;
-    s.delta += terms[k].delta;
-    s.rho += terms[k].rho;
-  }
-  return s;
-}
 
 }  // namespace fgn::detail::distributed
