@@ -3,7 +3,8 @@
 # and racecheck), the benchmarks, the full-resolution dam-break validation and a paper-size dataset
 # generation. Everything is logged; $OUT (or ./gpu-out) receives summary.txt, logs.tar.gz (all logs
 # and JSON results) and the validation plots. A summary is printed last.
-#   scripts/gpu-check.sh [STAGE...]   stages: test cudatest sanitize bench fgnbench harness train validate generate model
+#   scripts/gpu-check.sh [STAGE...]   stages: test cudatest sanitize bench fgnbench harness stress train validate
+#                                     generate model
 #                                     (default: test sanitize bench fgnbench)
 #   environment: FGN_CUDA_ARCH (default 90)
 set -uo pipefail
@@ -57,6 +58,10 @@ elif has cudatest; then
       mpirun -np 2 --oversubscribe build-gpu/tests/fgn_mpi_tests --gtest_filter='*Cuda*'
   fi
   grep -E '^\[  (PASSED|FAILED)|FAILED  \]' "$work/tests.log" | tail -6 | tee -a "$summary"
+  # Checkpoint, kill and resume on the GPU (the CPU suite's tests/cli/checkpoint_kill.sh, backend cuda).
+  step cuda_checkpoint_kill 200 "$work/tests.log" tests/cli/checkpoint_kill.sh "$PWD/$fgn" \
+    "$PWD/build-gpu/tests/fgn_test_trajectory_compare" "$work/checkpoint_kill" cuda
+  grep -E '^checkpoint_kill' "$work/tests.log" | tail -3 | tee -a "$summary"
 fi
 
 if has sanitize && command -v compute-sanitizer >/dev/null; then
@@ -92,6 +97,14 @@ if has harness; then
   step fgn_bench_all 560 "$work/harness.log" "$fgn" bench all --backend cuda -o "$work/bench-results"
   mkdir -p "$out/bench-results" && cp "$work"/bench-results/* "$out/bench-results/" 2>/dev/null
   grep -E '^\| ' "$work/bench-results/results.md" 2>/dev/null | head -60 | tee -a "$summary"
+fi
+
+if has stress; then
+  # Long rollouts of every shipped scene up to 30k fluid (10,000 steps, both solvers) and the
+  # time-step sweep, on the GPU; the report goes to $OUT.
+  step stress 560 "$work/stress.log" "$fgn" stress long dt --backend cuda -o "$work/stress-results" --quiet
+  mkdir -p "$out/stress-results" && cp "$work"/stress-results/* "$out/stress-results/" 2>/dev/null
+  grep -E '^\| ' "$work/stress-results/stress.md" 2>/dev/null | head -40 | tee -a "$summary"
 fi
 
 if has train; then

@@ -1,14 +1,17 @@
 #!/usr/bin/env bash
-# Checkpoint and restart with real kills, on the CPU: an MPS run with --checkpoint-every is killed
+# Checkpoint and restart with real kills, on the CPU (or the GPU): an MPS run with --checkpoint-every is killed
 # with SIGKILL after a checkpoint exists, resumed and killed again a few times, then resumed to the
 # end. The trajectory must then open, hold exactly the frames of an uninterrupted run, each equal to
 # it byte for byte, with a sidecar listing every frame and a step log equal to its log; resuming
-# against a changed time step or without a checkpoint must fail with exit status 2.
-#   tests/cli/checkpoint_kill.sh FGN_BINARY COMPARE_TOOL WORK_DIR
+# against a changed time step or without a checkpoint must fail with exit status 2. With BACKEND
+# cuda (scripts/gpu-check.sh) the same runs are made on the GPU, whose steps are deterministic too
+# (fixed-order sums), so the same byte-for-byte comparisons apply.
+#   tests/cli/checkpoint_kill.sh FGN_BINARY COMPARE_TOOL WORK_DIR [BACKEND]   (default cpu)
 set -euo pipefail
 fgn=$1
 compare=$2
 work=$3
+backend=${4:-cpu}
 rm -rf "$work" && mkdir -p "$work"
 cd "$work"
 cat > tank.json <<'JSON'
@@ -24,7 +27,7 @@ cat > tank.json <<'JSON'
 }
 JSON
 fail() { echo "checkpoint_kill: $*" >&2; exit 1; }
-run_opts=(--solver mps --backend cpu --quiet)
+run_opts=(--solver mps --backend "$backend" --quiet)
 
 "$fgn" simulate tank.json "${run_opts[@]}" -o ref.h5
 
