@@ -89,8 +89,9 @@ struct PressureEquation {
 
 // The MPS pressure equation of one state in the memory of a context (either backend), in
 // PressureEquation's layout, and the pressure net's residual loss term on it
-// (add_pressure_residual_term in training.hpp, detail/pressure_residual_ops.hpp): a training step on
-// the GPU assembles and evaluates it there, and its outputs and their gradient stay on the device.
+// (TrainSettings::residual_weight in training.hpp; the formulas in detail/pressure_residual_ops.hpp):
+// a training step on the GPU assembles and evaluates it there, and its outputs and their gradient
+// stay on the device.
 class PressureEquationBuffers {
  public:
   explicit PressureEquationBuffers(Context& ctx);
@@ -99,8 +100,8 @@ class PressureEquationBuffers {
   PressureEquationBuffers& operator=(PressureEquationBuffers&&) noexcept;
 
   // Assembles the equation at the state (x**, u**) of `particles` (on the host, ordered dummy, wall,
-  // fluid) with the solver's operators: number density, divergence and unknowns
-  // (DensityDivergenceOp at re_lap), then the rows (AssembleOp).
+  // fluid) with the solver's operators on the neighbours within re_lap: number density, divergence
+  // and unknowns (DensityDivergenceOp), then the rows (AssembleOp).
   void assemble(const Scene& scene, const LatticeConstants& lattice, const HostParticles& particles);
   std::size_t rows() const;
   // A copy in host memory.

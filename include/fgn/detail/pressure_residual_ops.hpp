@@ -1,4 +1,4 @@
-// The pressure net's residual loss term (training.hpp, add_pressure_residual_term) as operations on
+// The pressure net's residual loss term (TrainSettings::residual_weight, training.hpp) as operations on
 // either backend, over an MPS pressure equation in PressureEquation's layout (evaluation.hpp): solver
 // row r is particle first + r, the unknowns U are the rows with unknown[r] != 0. With p̂ the network's
 // pressures on the solver rows (0 on unknowns without a node) and e = A p̂ − b on U (0 elsewhere):
