@@ -125,7 +125,6 @@ struct DistributedMpsSolver::Impl {
   // The CG's vectors and the rows' shares of its dot products.
   Buffer<double> r, uu, w, m, nn, z, q, sv, pp, dinv;
   Buffer<detail::CgSums> terms;
-  bool boundary_binned = false;  // the boundary grid holds this share's boundary
   std::int64_t steps = 0;
   std::unique_ptr<DistributedBookkeeping> book;
   DistributedMpsStats stats;
@@ -309,7 +308,7 @@ struct DistributedMpsSolver::Impl {
     const bool rebalanced = share->rebalance_when_due(steps, rebalance_every);
     if (!rebalanced && moving->active())
       share->select_boundary();  // the walls, at t^n since the last step, have moved: this rank's again
-    const bool rebin = rebalanced || moving->active() || !boundary_binned;
+    const bool rebin = rebalanced || moving->active() || !boundary_grid.is_binned();
     book->emit_due(*share, steps);
     std::vector<dist::Particle>& owned = share->owned;
     const std::vector<std::uint32_t>& boundary_local = share->boundary_local;
@@ -358,7 +357,6 @@ struct DistributedMpsSolver::Impl {
     dv.resize(nf);
     if (rebin) {  // a static boundary is binned once per share (the grid keeps its own sorted copy)
       boundary_grid.bin_async(ctx, {x.data(), nb}, 0);
-      boundary_binned = true;
     }
 
     // Step 1: viscosity at xⁿ, advection (owned and ghost fluid alike).

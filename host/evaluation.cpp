@@ -102,15 +102,21 @@ class NearestGrid {
 };
 
 // Neighbour rows of the particles [first, n) among all particles, within `radius`.
+// The neighbours within `radius` of the points x[first..] among all of x (x in ctx's memory, within
+// the box [lo, hi]), into `list`; `grid` is the search's work space.
+void search_rows(Context& ctx, Span<const Vec3> x, Vec3 lo, Vec3 hi, std::uint32_t first, float radius, CellGrid& grid,
+                 NeighborList& list) {
+  grid.set_spec(make_grid(lo, hi, radius));
+  grid.bin_async(ctx, x, 0);
+  find_neighbors(ctx, {Span<const Vec3>(x.data() + first, x.size() - first), first}, radius, {&grid}, list);
+}
+
 NeighborList rows_of(Context& ctx, const HostParticles& all, std::uint32_t first, float radius) {
   Vec3 lo, hi;
   all.bounds(lo, hi);
-  CellGrid grid(MemorySpace::host, make_grid(lo, hi, radius));
-  const Span<const Vec3> pts(all.position.data(), all.size());
-  grid.bin_async(ctx, pts, 0);
+  CellGrid grid(MemorySpace::host);
   NeighborList list(MemorySpace::host);
-  find_neighbors(ctx, {Span<const Vec3>(all.position.data() + first, all.size() - first), first}, radius, {&grid},
-                 list);
+  search_rows(ctx, {all.position.data(), all.size()}, lo, hi, first, radius, grid, list);
   return list;
 }
 
@@ -208,6 +214,8 @@ PressureEquationBuffers::~PressureEquationBuffers() = default;
 PressureEquationBuffers::PressureEquationBuffers(PressureEquationBuffers&&) noexcept = default;
 PressureEquationBuffers& PressureEquationBuffers::operator=(PressureEquationBuffers&&) noexcept = default;
 std::size_t PressureEquationBuffers::rows() const { return impl_->rows; }
+std::uint32_t PressureEquationBuffers::first() const { return impl_->first; }
+const float* PressureEquationBuffers::divergence() const { return impl_->div.data(); }
 
 void PressureEquationBuffers::assemble(const Scene& scene, const LatticeConstants& lattice,
                                        const HostParticles& particles) {
@@ -235,9 +243,7 @@ void PressureEquationBuffers::assemble(const Scene& scene, const LatticeConstant
   }
   Vec3 lo, hi;
   particles.bounds(lo, hi);
-  m.grid.set_spec(make_grid(lo, hi, c.re_lap));
-  m.grid.bin_async(ctx, m.x.view(), 0);
-  find_neighbors(ctx, {Span<const Vec3>(m.x.data() + m.first, m.rows), m.first}, c.re_lap, {&m.grid}, m.list);
+  search_rows(ctx, m.x.view(), lo, hi, m.first, c.re_lap, m.grid, m.list);
   const std::size_t entries = std::max<std::size_t>(1, m.list.num_entries());
   m.vals.resize(entries);
   m.cols.resize(entries);

@@ -92,11 +92,17 @@ struct Sample {
 // Builds samples of one role from host frames; keeps per-scene device state (boundary, grids).
 class SampleBuilder {
  public:
-  SampleBuilder(Context& ctx, const TrainingData& data, const nn::NetModel& net)
+  // `equation`: a pressure sample also assembles its frame's MPS pressure equation (equation()), for
+  // the residual loss term; a net that reads the divergence takes it from that assembly either way.
+  SampleBuilder(Context& ctx, const TrainingData& data, const nn::NetModel& net, bool equation = false)
       : ctx_(ctx), data_(data), role_(net.role), cutoff_(net.cutoff_l0 * data.l0),
-        divergence_(nn::reads_divergence(net)), x_(ctx.space()), v_(ctx.space()), kind_(ctx.space()),
-        nstar_(ctx.space()), carry_(ctx.space()), field_(ctx.space()), pressure_(ctx.space()),
-        divergence_buf_(ctx.space()), boundary_x_(ctx.space()), graph1_(ctx.space()) {}
+        divergence_(nn::reads_divergence(net)), equation_needed_(divergence_ || equation), x_(ctx.space()),
+        v_(ctx.space()), kind_(ctx.space()), nstar_(ctx.space()), carry_(ctx.space()), field_(ctx.space()),
+        pressure_(ctx.space()), divergence_buf_(ctx.space()), boundary_x_(ctx.space()), graph1_(ctx.space()),
+        equation_(ctx) {}
+
+  // The MPS pressure equation of the last pressure sample built (with `equation`, or a divergence net).
+  PressureEquationBuffers& equation() { return equation_; }
 
   // Builds the sample of frame f of scene k with the given standardisation.
   void build(std::size_t k, std::size_t f, const ft::Standardizer& in, const ft::Standardizer& out, Sample& s) {
@@ -185,15 +191,21 @@ class SampleBuilder {
       carry_.copy_from_host(carry.data(), n, ctx_.stream());
       pressure_.resize(n);
       pressure_.copy_from_host(p.data(), n, ctx_.stream());
-      if (divergence_) {
-        // ⟨∇·u⟩ at x** with the solver's operator, as FgnSolver computes it before the pressure net.
+      if (equation_needed_) {
+        // The frame's MPS pressure equation at x**, in the context's memory; its ⟨∇·u⟩ (the solver's
+        // operator, as FgnSolver computes it before the pressure net) is the sixth feature.
         const HostParticles all = with_fluid(scene.boundary, Span<const Vec3>(st.x_2star.data(), nf),
                                              Span<const Vec3>(st.v_2star.data(), nf));
-        const auto nd = static_cast<std::uint32_t>(scene.boundary.counts().dummy);
-        const DensityDivergence dd = density_divergence(scene_of(scene.info), scene.info.lattice, all, nd);
-        std::vector<float> div(n, 0.f);
-        std::copy(dd.divergence.begin(), dd.divergence.end(), div.begin() + nd);
-        divergence_buf_.copy_from_host(div.data(), n, ctx_.stream());
+        equation_.assemble(scene_of(scene.info), scene.info.lattice, all);
+      }
+      if (divergence_) {  // per particle: 0 on the dummies, then the equation's rows
+        const std::uint32_t nd = equation_.first();
+        FGN_EXPECTS(nd + equation_.rows() == n, "pressure sample: ", nd + equation_.rows(), " equation particles for ",
+                    n, " sample particles");
+        divergence_buf_.resize(n);
+        divergence_buf_.fill_zero(ctx_.stream());
+        detail::copy_bytes(divergence_buf_.data() + nd, ctx_.space(), equation_.divergence(), ctx_.space(),
+                           (n - nd) * sizeof(float), ctx_.stream());
       }
       gb.build_pressure(ctx_, x_.view(), carry_.view(), cutoff_, s.graph);
       NodeGraph& gr = s.graph;
@@ -245,7 +257,8 @@ class SampleBuilder {
   const TrainingData& data_;
   NetRole role_;
   float cutoff_;
-  bool divergence_;  // the pressure net reads dt ⟨∇·u⟩ (nn::reads_divergence)
+  bool divergence_;       // the pressure net reads dt ⟨∇·u⟩ (nn::reads_divergence)
+  bool equation_needed_;  // pressure samples assemble their equation
   Buffer<Vec3> x_, v_;
   Buffer<ParticleKind> kind_;
   Buffer<float> nstar_;
@@ -255,6 +268,7 @@ class SampleBuilder {
   Buffer<Vec3> boundary_x_;
   NodeGraph graph1_;
   std::map<std::size_t, std::unique_ptr<GraphBuilder>> builders_;
+  PressureEquationBuffers equation_;
 };
 
 // The frames [first, last) (fractions) of every scene, as (scene, frame) pairs.
@@ -329,14 +343,13 @@ struct Trainer {
   Buffer<float> params, grad, m, v;
   Buffer<double> loss;
   ft::Standardizer in, outs;
-  double residual_weight = 0.0;  // TrainSettings::residual_weight (pressure net)
-  double residual = 0.0;         // ‖A p̂ − b‖²/‖b‖² of the last step (with a residual weight)
-  PressureEquationBuffers equation;
+  double residual_weight;  // TrainSettings::residual_weight (pressure net)
+  double residual = 0.0;   // ‖A p̂ − b‖²/‖b‖² of the last step (with a residual weight)
 
-  Trainer(Context& c, const TrainingData& d, nn::NetModel& n)
-      : ctx(c), data(d), net(n), network(n.config, c.space()), builder(c, d, n), sample(c.space()),
-        cache(c.space()), out(c.space()), dout(c.space()), params(c.space()), grad(c.space()), m(c.space()),
-        v(c.space()), loss(1, c.space()), equation(c) {
+  Trainer(Context& c, const TrainingData& d, nn::NetModel& n, double residual_weight_ = 0.0)
+      : ctx(c), data(d), net(n), network(n.config, c.space()), builder(c, d, n, residual_weight_ > 0),
+        sample(c.space()), cache(c.space()), out(c.space()), dout(c.space()), params(c.space()), grad(c.space()),
+        m(c.space()), v(c.space()), loss(1, c.space()), residual_weight(residual_weight_) {
     params.copy_from_host(net.parameters.data(), net.parameters.size());
     grad.resize(params.size());
     m.resize(params.size());
@@ -355,7 +368,7 @@ struct Trainer {
     dout.resize(out.rows(), out.cols());
     nn::mse_loss<float>(ctx, out.view(), sample.target.view(), sample.masked ? sample.mask.data() : nullptr,
                         dout.view(), loss.data());
-    if (residual_weight > 0) residual = residual_term(k, f, learn);
+    if (residual_weight > 0) residual = residual_term(learn);
     if (learn) {
       grad.fill_zero(ctx.stream());
       network.backward(ctx, params.data(), b, cache, dout.view(), grad.data());
@@ -367,22 +380,16 @@ struct Trainer {
     return l;
   }
 
-  // The physics term of the pressure net's loss on frame f of scene k (PressureEquationBuffers), for
-  // the outputs of the forward pass just run; with `learn` its gradient is added to dout. The equation
-  // is assembled at the frame's state (x**, u**), as evaluate_network does, in the context's memory.
-  double residual_term(std::size_t k, std::size_t f, bool learn) {
-    const TrainingData::Scene& scene = data.scenes[k];
-    const LabelFrame& fr = scene.frames[f];
-    const IntermediateStates st = intermediate_states(fr, scene.info.physics.dt);
-    const HostParticles all = with_fluid(scene.boundary, Span<const Vec3>(st.x_2star.data(), fr.fluid()),
-                                         Span<const Vec3>(st.v_2star.data(), fr.fluid()));
-    equation.assemble(scene_of(scene.info), scene.info.lattice, all);
+  // The physics term of the pressure net's loss on the sample just built, in the frame's pressure
+  // equation at (x**, u**) that the builder assembled, for the outputs of the forward pass just run;
+  // with `learn` its gradient is added to dout.
+  double residual_term(bool learn) {
     const std::size_t rows = sample.output_rows;
     FGN_EXPECTS(out.rows() >= rows && sample.graph.node_particle.size() >= rows, "pressure residual term: ", rows,
                 " output rows, ", out.rows(), " outputs, ", sample.graph.node_particle.size(), " nodes");
-    return equation.residual_term(Span<const std::uint32_t>(sample.graph.node_particle.data(), rows), out.data(),
-                                  net.output_mean[0], net.output_std[0], residual_weight,
-                                  learn ? dout.data() : nullptr);
+    return builder.equation().residual_term(Span<const std::uint32_t>(sample.graph.node_particle.data(), rows),
+                                            out.data(), net.output_mean[0], net.output_std[0], residual_weight,
+                                            learn ? dout.data() : nullptr);
   }
 };
 
@@ -454,8 +461,7 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
     standardisation(ctx, sb, stats, st.role, net);
   }
 
-  Trainer tr(ctx, data, net);
-  tr.residual_weight = st.residual_weight;
+  Trainer tr(ctx, data, net, st.residual_weight);
   if (!resume_m.empty()) {
     tr.m.copy_from_host(resume_m.data(), resume_m.size());
     tr.v.copy_from_host(resume_v.data(), resume_v.size());

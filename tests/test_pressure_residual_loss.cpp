@@ -205,11 +205,17 @@ struct TermOn {
   }
 };
 
-TEST(PressureEquation, TrainingTermIsTheRelativeResidualOfTheScatteredPressures) {
+// The tank frame's equation and network outputs near its solution, for the training term's tests.
+class PressureTrainingTerm : public ::testing::Test {
+ protected:
   const PressureFrame& fr = tank_frame();
   const PressureEquation eq = assemble_pressure_equation(fr.scene, fr.lattice, fr.state);
   const float mean = 800.f, sd = 600.f;
   const NodeOutputs no = node_outputs(eq, fr.p, mean, sd);
+};
+class PressureTrainingTermCuda : public PressureTrainingTerm {};
+
+TEST_F(PressureTrainingTerm, IsTheRelativeResidualOfTheScatteredPressures) {
   TermOn cpu(Backend::cpu, fr, no);
   // The buffers hold the equation assemble_pressure_equation returns.
   const PressureEquation copy = cpu.eq.to_host();
@@ -244,11 +250,7 @@ TEST(PressureEquation, TrainingTermIsTheRelativeResidualOfTheScatteredPressures)
   }
 }
 
-TEST(PressureEquation, TrainingTermGradientMatchesFiniteDifferencesOfTheOutputs) {
-  const PressureFrame& fr = tank_frame();
-  const PressureEquation eq = assemble_pressure_equation(fr.scene, fr.lattice, fr.state);
-  const float mean = 800.f, sd = 600.f;
-  const NodeOutputs no = node_outputs(eq, fr.p, mean, sd);
+TEST_F(PressureTrainingTerm, GradientMatchesFiniteDifferencesOfTheOutputs) {
   TermOn cpu(Backend::cpu, fr, no);
   const double alpha = 0.5;
   std::vector<float> dout(no.nodes.size(), 0.f), added(no.nodes.size(), 0.25f);
@@ -278,12 +280,8 @@ TEST(PressureEquation, TrainingTermGradientMatchesFiniteDifferencesOfTheOutputs)
   }
 }
 
-TEST(PressureEquationCuda, AssemblyAndTrainingTermAgreeWithCpu) {
+TEST_F(PressureTrainingTermCuda, AssemblyAndTermAgreeWithCpu) {
   FGN_REQUIRE_CUDA();
-  const PressureFrame& fr = tank_frame();
-  const PressureEquation eq = assemble_pressure_equation(fr.scene, fr.lattice, fr.state);
-  const float mean = 800.f, sd = 600.f;
-  const NodeOutputs no = node_outputs(eq, fr.p, mean, sd);
   TermOn cpu(Backend::cpu, fr, no), gpu(Backend::cuda, fr, no);
   // The same rows: each row's entries as a set (the searches may list neighbours in another order).
   const PressureEquation g = gpu.eq.to_host();

@@ -104,6 +104,9 @@ class PressureEquationBuffers {
   // and unknowns (DensityDivergenceOp), then the rows (AssembleOp).
   void assemble(const Scene& scene, const LatticeConstants& lattice, const HostParticles& particles);
   std::size_t rows() const;
+  std::uint32_t first() const;  // solver row r is particle first + r (the dummies come before)
+  // ⟨∇·u⟩ of each solver row (s⁻¹; DensityDivergenceOp at re_n), in the context's memory.
+  const float* divergence() const;
   // A copy in host memory.
   PressureEquation to_host() const;
 
