@@ -428,10 +428,17 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
   FGN_EXPECTS(st.residual_weight == 0 || st.role == NetRole::pressure,
               "the residual weight (the pressure-equation term of the loss) applies to the pressure net only, not the ",
               nn::to_string(st.role), " net");
-  const float cutoff = st.cutoff_l0 > 0 ? st.cutoff_l0 : nn::default_cutoff(st.role);
-  nn::NetworkConfig config = st.config;
-  if (config.inputs == 0) config = nn::default_config(st.role);
-  nn::NetModel net = nn::new_net(st.role, config, cutoff, st.seed);
+  FGN_EXPECTS(!st.init || st.init->role == st.role, "cannot fine-tune the ", nn::to_string(st.role), " net from a ",
+              st.init ? nn::to_string(st.init->role) : "", " net");
+  nn::NetModel net;
+  if (st.init) {
+    net = *st.init;
+  } else {
+    nn::NetworkConfig config = st.config;
+    if (config.inputs == 0) config = nn::default_config(st.role);
+    net = nn::new_net(st.role, config, st.cutoff_l0 > 0 ? st.cutoff_l0 : nn::default_cutoff(st.role), st.seed);
+  }
+  const float cutoff = net.cutoff_l0;
 
   const auto train_frames = frame_range(data, 0.0, 1.0 - st.holdout);
   const auto held_frames = frame_range(data, 1.0 - st.holdout, 1.0);
@@ -452,7 +459,7 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
                 st.checkpoint, ": optimiser state does not match the network");
     resume_m = h5::read_all<float>(dm, 0);
     resume_v = h5::read_all<float>(dv, 0);
-  } else {
+  } else if (!st.init) {
     // Standardisation from up to stats_frames training frames, evenly spaced.
     SampleBuilder sb(ctx, data, net);
     std::vector<std::pair<std::size_t, std::size_t>> stats;
@@ -473,6 +480,7 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
          << st.lr_step_epochs << " epochs, seed " << st.seed << ", cutoff " << cutoff << " l0";
   if (st.residual_weight > 0)
     record << ", loss MSE + " << st.residual_weight << " |A p - b|^2/|b|^2 (pressure equation)";
+  if (st.init) record << ", fine-tuned from the net of [" << st.init->training << "]";
   record << ";";
   for (int epoch = start_epoch; epoch <= st.epochs; ++epoch) {
     const auto t0 = std::chrono::steady_clock::now();

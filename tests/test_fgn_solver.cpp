@@ -238,6 +238,43 @@ TEST(FgnTraining, LowersTheLossAndResumesFromACheckpoint) {
   }
 }
 
+TEST(FgnTraining, FineTuningStartsFromTheGivenNet) {
+  const TrainingData data = load_training_data({small_dataset()});
+  Context ctx(Backend::cpu);
+  TrainSettings st;
+  st.role = nn::NetRole::pressure;
+  st.config = nn::default_config(st.role);
+  st.cutoff_l0 = 2.5f;
+  st.epochs = 3;
+  st.learning_rate = 3e-3;
+  st.holdout = 0.2;
+  st.seed = 5;
+  std::vector<EpochReport> first;
+  const nn::NetModel trained = train_network(ctx, data, st, [&](const EpochReport& r) { first.push_back(r); });
+  // Fine-tuning: the settings' architecture and cutoff give way to the net's, whose standardisation is
+  // kept; the first epoch starts where the trained net left off, far below a fresh net's first epoch.
+  TrainSettings ft = st;
+  ft.init = &trained;
+  ft.config.layers = 1;
+  ft.cutoff_l0 = 0.f;
+  ft.epochs = 1;
+  ft.learning_rate = 1e-4;
+  std::vector<EpochReport> tuned;
+  const nn::NetModel again = train_network(ctx, data, ft, [&](const EpochReport& r) { tuned.push_back(r); });
+  ASSERT_EQ(tuned.size(), 1u);
+  EXPECT_EQ(again.config.layers, trained.config.layers);
+  EXPECT_EQ(again.cutoff_l0, 2.5f);
+  EXPECT_EQ(again.input_mean, trained.input_mean);
+  EXPECT_EQ(again.output_std, trained.output_std);
+  EXPECT_NE(again.parameters, trained.parameters);
+  EXPECT_LT(tuned[0].train_loss, 0.5 * first[0].train_loss);
+  EXPECT_LT(tuned[0].holdout_loss, 1.5 * first.back().holdout_loss);
+  EXPECT_NE(again.training.find("fine-tuned from"), std::string::npos);
+  // A net of another role is refused.
+  ft.role = nn::NetRole::advection;
+  EXPECT_THROW(train_network(ctx, data, ft, nullptr), Error);
+}
+
 // Runs the small scene with an FGN model for `steps` steps; returns the fluid positions by id.
 std::vector<Vec3> rollout(Backend backend, const nn::FgnModel& model, int steps, bool fused = false) {
   const Scene scene = parse_scene(small_scene, "small scene");

@@ -23,13 +23,13 @@ namespace {
 struct TrainCommand {
   std::string net = "all";
   std::vector<std::string> data;
-  std::string out, base, checkpoint, log, backend = "auto";
+  std::string out, base, init, checkpoint, log, backend = "auto";
   int epochs = 10, lr_step = 3, layers = -1, latent = -1;
   std::string message = "kernel";
   double lr = 1e-3, lr_gamma = 1.0 / 3.0, holdout = 0.1, cutoff = -1, residual_weight = 0;
   std::size_t max_frames = 0;
   std::uint64_t seed = 0;
-  bool resume = false, overwrite = false, quiet = false, no_divergence = false;
+  bool resume = false, overwrite = false, quiet = false, no_divergence = false, message_given = false;
 };
 
 int run_train(const TrainCommand& c) {
@@ -53,6 +53,18 @@ int run_train(const TrainCommand& c) {
     model = nn::load_model(c.base);
     FGN_EXPECTS(std::abs(model.l0 - data.l0) <= 1e-6f * data.l0, c.base, ": trained at l0 = ", model.l0,
                 ", the data has l0 = ", data.l0);
+  }
+  nn::FgnModel init;
+  if (!c.init.empty()) {
+    FGN_EXPECTS(c.layers < 0 && c.latent < 0 && c.cutoff < 0 && !c.no_divergence && !c.message_given,
+                "--init keeps the architecture and cutoff of the nets it starts from: drop --layers, --latent, "
+                "--cutoff, --message and --no-divergence");
+    init = nn::load_model(c.init);
+    FGN_EXPECTS(std::abs(init.l0 - data.l0) <= 1e-6f * data.l0 && std::abs(init.dt - data.dt) <= 1e-6f * data.dt,
+                c.init, ": trained at l0 = ", init.l0, " m and dt = ", init.dt, " s, the data has l0 = ", data.l0,
+                " m and dt = ", data.dt, " s");
+    for (nn::NetRole role : roles)
+      FGN_EXPECTS(init.has(role), c.init, ": the model has no ", nn::to_string(role), " network to start from");
   }
   model.l0 = data.l0;
   model.dt = data.dt;
@@ -84,6 +96,7 @@ int run_train(const TrainCommand& c) {
     st.max_frames = c.max_frames;
     st.seed = c.seed;
     st.residual_weight = c.residual_weight;
+    if (!c.init.empty()) st.init = &init.net(role);
     st.checkpoint = c.checkpoint.empty() ? c.out + "." + nn::to_string(role) + ".ckpt" : c.checkpoint;
     st.resume = c.resume;
     const char* name = nn::to_string(role);
@@ -128,6 +141,10 @@ void add_train_command(CLI::App& app) {
   cmd->add_option("--data", c->data, "Dataset files (fgn generate)")->required()->check(CLI::ExistingFile);
   cmd->add_option("-o,--out", c->out, "Model file to write")->required();
   cmd->add_option("--base", c->base, "Model whose other networks the output keeps")->check(CLI::ExistingFile);
+  cmd->add_option("--init", c->init,
+                  "Model whose networks training starts from (fine-tuning: their architecture, cutoff and "
+                  "standardisation are kept, the optimiser starts afresh)")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--epochs", c->epochs, "Epochs")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--lr", c->lr, "Adam learning rate")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--lr-step", c->lr_step, "Epochs between learning-rate decays")->check(CLI::PositiveNumber)->capture_default_str();
@@ -158,7 +175,8 @@ void add_train_command(CLI::App& app) {
   cmd->add_option("--log", c->log, "CSV log of the epochs");
   cmd->add_flag("--overwrite", c->overwrite, "Replace an existing model file");
   cmd->add_flag("-q,--quiet", c->quiet, "No progress output");
-  cmd->callback([c] {
+  cmd->callback([c, cmd] {
+    c->message_given = cmd->get_option("--message")->count() > 0;
     const int rc = run_train(*c);
     if (rc != 0) throw CLI::RuntimeError(rc);
   });

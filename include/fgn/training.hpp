@@ -36,6 +36,10 @@ struct TrainSettings {
   // evaluation.hpp): on the GPU the outputs and their gradient stay on the device. 0: the
   // standardised MSE alone.
   double residual_weight = 0.0;
+  // Fine-tuning: training starts from this network (its role's) instead of a fresh one, keeping its
+  // architecture, cutoff and standardisation, with a fresh optimiser state; `config` and
+  // `cutoff_l0` are then ignored. Null: a new network, standardised on the data.
+  const nn::NetModel* init = nullptr;
   std::string checkpoint;         // written after every epoch (empty: none)
   bool resume = false;            // continue from `checkpoint`
   bool quiet = false;

@@ -29,6 +29,10 @@ grep -q fluid info.txt || fail "scene info printed no counts"
 "$fgn" generate tank.json --steps 24 --every 1 --backend cpu -o labels.h5 --quiet
 "$fgn" train --net all --data labels.h5 --epochs 2 --backend cpu -o model.h5 --log train.csv --quiet
 [ "$(wc -l < train.csv)" -eq 7 ] || fail "the training log should hold 2 epochs of 3 nets"
+"$fgn" train --net pressure --init model.h5 --base model.h5 --data labels.h5 --epochs 1 --lr 1e-4 --backend cpu \
+  -o tuned.h5 --quiet
+[ -s tuned.h5 ] || fail "fine-tuning wrote no model"
+"$fgn" train --net pressure --init tuned.h5 --data labels.h5 --epochs 1 --lr 1e-4 --backend cpu -o tuned_p.h5 --quiet
 "$fgn" simulate tank.json --solver fgn --model model.h5 --backend cpu -o fgn.h5 --quiet --guard
 "$fgn" eval rollout fgn.h5 --reference mps.h5 --scene tank.json --out eval --quiet > rollout.md
 grep -q "Chamfer" rollout.md || fail "eval rollout printed no Chamfer distance"
@@ -102,6 +106,8 @@ head -c 1000 model.h5 > cut.h5
 expect_error "cut.h5" "$fgn" simulate tank.json --solver fgn --model cut.h5 --backend cpu -o bad.h5
 expect_error "model.h5" "$fgn" eval nets --model model.h5 --data model.h5 --backend cpu
 expect_error "pressure net only" "$fgn" train --net all --residual-weight 1 --data labels.h5 --backend cpu -o bad.h5 --quiet
+expect_error "drop --layers" "$fgn" train --net pressure --init model.h5 --layers 3 --data labels.h5 --backend cpu -o bad.h5 --quiet
+expect_error "no advection network" "$fgn" train --net advection --init tuned_p.h5 --data labels.h5 --backend cpu -o bad.h5 --quiet
 expect_error "nosuch" "$fgn" bench nosuch --quick -o bench
 expect_error "nosuch" "$fgn" stress nosuch --quick -o stress
 expect_error "missing.h5" "$fgn" bench breakdown --quick --model missing.h5 -o bench
