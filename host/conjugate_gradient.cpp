@@ -106,32 +106,21 @@ CgResult ConjugateGradient::solve(Context& ctx, const SparseRowsView& a, const d
     sc[0] = {g, d, rr, 0.0};
     const double threshold2 =
         settings.relative ? settings.tolerance * settings.tolerance * bb : settings.tolerance * settings.tolerance;
-    int done = rr <= threshold2 ? 1 : 0;
-    int it = 0;
-    while (!done) {
-      spmv(a, m, n);  // n_i = A m_i
-      double alpha, beta;
-      if (!cg_step_lengths(sc, it, alpha, beta)) {
-        done = 3;
-        break;
-      }
-      g = d = rr = 0;
-#pragma omp parallel for schedule(static) reduction(+ : g, d, rr)
-      for (std::int64_t i = 0; i < nrows; ++i) {
-        const CgSums c = cg_update_row(v, static_cast<std::uint32_t>(i), alpha, beta, x);
-        g += c.gamma;
-        d += c.delta;
-        rr += c.rho;
-      }
-      sc[it].alpha = alpha;
-      sc[it + 1] = {g, d, rr, 0.0};
-      ++it;
-      if (rr <= threshold2) {
-        done = 1;
-      } else if (it >= settings.max_iterations) {
-        done = 2;
-      }
-    }
+    int done = 0;
+    const int it = cg_iterate(
+        sc, threshold2, settings.max_iterations, [&] { spmv(a, m, n); },  // n_i = A m_i
+        [&](double alpha, double beta) {
+          double gi = 0, di = 0, ri = 0;
+#pragma omp parallel for schedule(static) reduction(+ : gi, di, ri)
+          for (std::int64_t i = 0; i < nrows; ++i) {
+            const CgSums c = cg_update_row(v, static_cast<std::uint32_t>(i), alpha, beta, x);
+            gi += c.gamma;
+            di += c.delta;
+            ri += c.rho;
+          }
+          return CgSums{gi, di, ri, 0.0};
+        },
+        done);
     spmv(a, x, n);
     double res2 = 0;
 #pragma omp parallel for schedule(static) reduction(+ : res2)

@@ -263,28 +263,20 @@ struct DistributedMpsSolver::Impl {
     const double bb = comm.sum(sums().gamma);
     spmv(uu.data(), w.data());
     detail::parallel_for(ctx, nr, dd::CgStartSumsRowsOp{v, rows, terms.data()});
-    detail::CgSums t = sums();
+    const detail::CgSums t = sums();
     std::vector<detail::CgScalars> sc(static_cast<std::size_t>(settings.cg_max_iterations) + 2);
     sc[0] = {comm.sum(t.gamma), comm.sum(t.delta), comm.sum(t.rho), 0.0};
     const double tol2 = settings.cg_tolerance * settings.cg_tolerance;
     const double threshold2 = settings.cg_relative ? tol2 * bb : tol2;
-    int done = sc[0].rho <= threshold2 ? 1 : 0;
-    int it = 0;
-    while (!done) {
-      spmv(m.data(), nn.data());
-      double alpha, beta;
-      if (!detail::cg_step_lengths(sc.data(), it, alpha, beta)) {
-        done = 3;
-        break;
-      }
-      detail::parallel_for(ctx, nr, dd::CgUpdateRowsOp{v, rows, alpha, beta, xs, terms.data()});
-      t = sums();
-      sc[static_cast<std::size_t>(it)].alpha = alpha;
-      sc[static_cast<std::size_t>(it) + 1] = {comm.sum(t.gamma), comm.sum(t.delta), comm.sum(t.rho), 0.0};
-      ++it;
-      if (sc[static_cast<std::size_t>(it)].rho <= threshold2) done = 1;
-      else if (it >= settings.cg_max_iterations) done = 2;
-    }
+    int done = 0;
+    const int it = detail::cg_iterate(
+        sc.data(), threshold2, settings.cg_max_iterations, [&] { spmv(m.data(), nn.data()); },
+        [&](double alpha, double beta) {
+          detail::parallel_for(ctx, nr, dd::CgUpdateRowsOp{v, rows, alpha, beta, xs, terms.data()});
+          const detail::CgSums local = sums();
+          return detail::CgSums{comm.sum(local.gamma), comm.sum(local.delta), comm.sum(local.rho), 0.0};
+        },
+        done);
     spmv(xs, nn.data());
     detail::parallel_for(ctx, nr, dd::ResidualRowsOp{rows, b, nn.data(), terms.data()});
     const double res2 = sums().gamma;

@@ -4,7 +4,9 @@
 # 1, Fig. 3), and the time-step study (Fig. 5: the model trained at 2 ms run at 2, 4 and 8 ms).
 #   scripts/eval-model.sh [MODEL] [OUT_DIR]     (defaults: models/fgn_default.h5, eval-out)
 #   environment: FGN (default build/fgn), FGN_BACKEND (auto), STEPS_4K (1000), STEPS_25K (1000),
-#                TEST_STEPS (steps of each test-set run, 400)
+#                TEST_STEPS (steps of each test-set run, 400), PRESSURE_TEST_STEPS (1000: the pressure
+#                net is scored as the paper does, on the test scenes over 1000 steps, a frame every 25;
+#                0 skips it)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 fgn=${FGN:-build/fgn}
@@ -14,6 +16,7 @@ backend=${FGN_BACKEND:-auto}
 s4k=${STEPS_4K:-1000}
 s25k=${STEPS_25K:-1000}
 test_steps=${TEST_STEPS:-400}
+pressure_test_steps=${PRESSURE_TEST_STEPS:-1000}
 mkdir -p "$out"
 
 # Test data: the 5 test scenes (random initial velocities, unseen obstacles) and, for the advection
@@ -30,6 +33,15 @@ mkdir -p "$out"
   echo
   "$fgn" eval nets --model "$model" --data "$out/test.h5" --backend "$backend" --csv "$out/nets_test.csv"
   echo
+  if [ "$pressure_test_steps" -gt 0 ]; then
+    echo "## The pressure net on the test scenes over $pressure_test_steps steps, a frame every 25 (the paper's protocol)"
+    echo
+    "$fgn" generate scenes/test/case*.json --split test --steps "$pressure_test_steps" --every 25 --backend "$backend" \
+      --out "$out/test_pressure.h5" --overwrite --quiet
+    "$fgn" eval nets --model "$model" --data "$out/test_pressure.h5" --net pressure --backend "$backend" \
+      --csv "$out/nets_pressure_long.csv"
+    echo
+  fi
   echo "## One- and two-step position error from ground-truth states (Table 4)"
   echo
   "$fgn" generate scenes/test/case*.json --split steps --steps 40 --every 1 --backend "$backend" \

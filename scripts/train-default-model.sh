@@ -7,7 +7,9 @@
 #   environment: FGN (the fgn binary, default build/fgn), FGN_BACKEND (auto), EPOCHS (4),
 #                FRAMES (training frames per epoch and net, 6000), STEPS (1000), EVERY (2),
 #                PHYSICS_STEPS (300), PHYSICS_EVERY (3), RESIDUAL_WEIGHT (the pressure net's
-#                pressure-equation residual in its loss; 1, as the shipped model; 0: MSE only)
+#                pressure-equation residual in its loss; 1, as the shipped model; 0: MSE only),
+#                PRESSURE_LAYERS and PRESSURE_CUTOFF (its message-passing layers and graph radius in l0;
+#                default the paper's 2 and 1.705), PRESSURE_EPOCHS (EPOCHS), PRESSURE_LR_STEP (2)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 fgn=${FGN:-build/fgn}
@@ -21,6 +23,11 @@ physics_steps=${PHYSICS_STEPS:-300}
 every=${EVERY:-2}
 physics_every=${PHYSICS_EVERY:-3}
 residual_weight=${RESIDUAL_WEIGHT:-1}
+pressure_arch=()
+[ -n "${PRESSURE_LAYERS:-}" ] && pressure_arch+=(--layers "$PRESSURE_LAYERS")
+[ -n "${PRESSURE_CUTOFF:-}" ] && pressure_arch+=(--cutoff "$PRESSURE_CUTOFF")
+pressure_epochs=${PRESSURE_EPOCHS:-$epochs}
+pressure_lr_step=${PRESSURE_LR_STEP:-2}
 mkdir -p "$work" "$(dirname "$model")"
 log="${model%.h5}_training.csv"
 
@@ -31,13 +38,14 @@ log="${model%.h5}_training.csv"
 "$fgn" generate scenes/training/case*.json --split physics --random-physics --seed 1 --steps "$physics_steps" --every "$physics_every" \
   --backend "$backend" --out "$work/train_physics.h5" --overwrite --quiet
 
-common=(--epochs "$epochs" --max-frames "$frames" --lr 1e-3 --lr-step 2 --lr-gamma 0.3333 --seed 0 --backend "$backend")
-"$fgn" train --net advection --data "$work/train.h5" "$work/train_physics.h5" "${common[@]}" \
+common=(--max-frames "$frames" --lr 1e-3 --lr-gamma 0.3333 --seed 0 --backend "$backend")
+schedule=(--epochs "$epochs" --lr-step 2)
+"$fgn" train --net advection --data "$work/train.h5" "$work/train_physics.h5" "${common[@]}" "${schedule[@]}" \
   --out "$work/model_a.h5" --overwrite --log "$work/log_advection.csv"
-"$fgn" train --net collision --data "$work/train.h5" --base "$work/model_a.h5" "${common[@]}" \
+"$fgn" train --net collision --data "$work/train.h5" --base "$work/model_a.h5" "${common[@]}" "${schedule[@]}" \
   --out "$work/model_ac.h5" --overwrite --log "$work/log_collision.csv"
 "$fgn" train --net pressure --data "$work/train.h5" --base "$work/model_ac.h5" "${common[@]}" \
-  --residual-weight "$residual_weight" \
+  --epochs "$pressure_epochs" --lr-step "$pressure_lr_step" --residual-weight "$residual_weight" "${pressure_arch[@]}" \
   --out "$work/model_acp.h5" --overwrite --log "$work/log_pressure.csv"
 {
   head -1 "$work/log_advection.csv"

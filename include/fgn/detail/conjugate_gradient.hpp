@@ -121,6 +121,32 @@ FGN_HD FGN_FORCEINLINE CgSums cg_update_row(const CgVectors& v, std::uint32_t i,
   return {r * u, w * u, r * r, 0.0};
 }
 
+// The recurrence's iterations driven from the host (the CPU solve and the distributed one): from the
+// scalars of iteration 0 in sc[0], each iteration calls product() (n = A m), then update(α, β),
+// which applies cg_update_row to every row and returns the summed CgSums of the next iteration.
+// Stops when ρ ≤ threshold2 (done 1), at max_iterations (2) or on breakdown (3); sc holds
+// max_iterations + 2 entries. Returns the iterations taken.
+template <class Product, class Update>
+int cg_iterate(CgScalars* sc, double threshold2, int max_iterations, Product&& product, Update&& update, int& done) {
+  done = sc[0].rho <= threshold2 ? 1 : 0;
+  int it = 0;
+  while (!done) {
+    product();
+    double alpha, beta;
+    if (!cg_step_lengths(sc, it, alpha, beta)) {
+      done = 3;
+      break;
+    }
+    const CgSums c = update(alpha, beta);
+    sc[it].alpha = alpha;
+    sc[it + 1] = {c.gamma, c.delta, c.rho, 0.0};
+    ++it;
+    if (c.rho <= threshold2) done = 1;
+    else if (it >= max_iterations) done = 2;
+  }
+  return it;
+}
+
 class ConjugateGradient {
  public:
   explicit ConjugateGradient(MemorySpace space);
