@@ -4,7 +4,7 @@
 # generation. Everything is logged; $OUT (or ./gpu-out) receives summary.txt, logs.tar.gz (all logs
 # and JSON results) and the validation plots. A summary is printed last.
 #   scripts/gpu-check.sh [STAGE...]   stages: test cudatest sanitize bench fgnbench harness stress train validate
-#                                     generate model
+#                                     generate model pressure
 #                                     (default: test sanitize bench fgnbench)
 #   environment: FGN_CUDA_ARCH (default 90)
 set -uo pipefail
@@ -144,6 +144,33 @@ if has model; then
     --scenes scenes/dam_collapse_4k.json,scenes/dam_collapse_30k.json,scenes/dam_collapse_200k.json,scenes/dam_collapse_1m.json \
     --json "$work/bench_fgn_model.json"
   grep -E '^\| dam' "$work/bench.txt" | tail -8 | tee -a "$summary"
+fi
+
+if has pressure; then
+  # The accurate model's pressure net (models/README.md: 4 layers, graph radius 3.1 l0, residual
+  # weight 100), trained in one run from scratch on labels over each training scene's whole 2 s (the
+  # GPU's training speed), scored on the paper's protocol (the test scenes over 1000 steps, a frame
+  # every 25), and the FGN step with it. The other two nets are the default model's. $OUT receives
+  # the model and its log.
+  step generate_long 400 "$work/pressure.log" "$fgn" generate scenes/training/case*.json --split train \
+    --steps 1000 --every 5 --backend cuda --out "$work/train_long.h5" --overwrite --quiet
+  step generate_test 200 "$work/pressure.log" "$fgn" generate scenes/test/case*.json --split test \
+    --steps 1000 --every 25 --backend cuda --out "$work/test_1000.h5" --overwrite --quiet
+  step train_pressure "${PRESSURE_TRAIN_S:-900}" "$work/pressure.log" "$fgn" train --net pressure \
+    --data "$work/train_long.h5" --base models/fgn_default.h5 --layers 4 --cutoff 3.1 --residual-weight 100 \
+    --epochs "${PRESSURE_EPOCHS:-12}" --max-frames "${PRESSURE_FRAMES:-1500}" --lr 1e-3 --lr-step 4 --lr-gamma 0.3333 \
+    --seed 0 --backend cuda --out "$work/pressure_model.h5" --overwrite --log "$work/pressure_training.csv" --quiet
+  cp "$work/pressure_model.h5" "$work/pressure_training.csv" "$out/" 2>/dev/null
+  step eval_pressure 300 "$work/pressure.log" "$fgn" eval nets --model "$work/pressure_model.h5" \
+    --data "$work/test_1000.h5" --net pressure --backend cuda --csv "$work/pressure_frames.csv"
+  cp "$work/pressure_frames.csv" "$out/" 2>/dev/null
+  grep -E '^\|' "$work/pressure.log" | tee -a "$summary"
+  cat "$work/pressure_training.csv" | tee -a "$summary"
+  for m in models/fgn_default.h5 "$work/pressure_model.h5"; do
+    step bench_fgn_pressure 120 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused --model "$m" \
+      --steps 100 --warmup 10 --scenes scenes/dam_collapse_30k.json,scenes/dam_collapse_1m.json
+  done
+  grep -E '^\| dam' "$work/bench.txt" | tail -4 | tee -a "$summary"
 fi
 
 if has generate; then

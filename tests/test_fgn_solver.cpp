@@ -275,6 +275,28 @@ TEST(FgnTraining, FineTuningStartsFromTheGivenNet) {
   EXPECT_THROW(train_network(ctx, data, ft, nullptr), Error);
 }
 
+// The shipped models on labels they never saw (the small scene): the accurate model's pressure net
+// solves the frames' pressure equations far better than the default's, and both models roll out.
+TEST(ShippedModels, AccurateModelSolvesThePressureEquationBetter) {
+  const TrainingData data = load_training_data({small_dataset()});
+  const Scene scene = parse_scene(small_scene, "small scene");
+  Context ctx(Backend::cpu);
+  double tol[2] = {0, 0};
+  const char* paths[2] = {"models/fgn_default.h5", "models/fgn_accurate.h5"};
+  for (int m = 0; m < 2; ++m) {
+    const nn::FgnModel model = nn::load_model(test::source_path(paths[m]));
+    const auto errs = evaluate_network(ctx, data, model.net(nn::NetRole::pressure), data.l0, 0.25, 1.0, 10);
+    ASSERT_EQ(errs.size(), 10u);
+    for (const auto& e : errs) tol[m] += e.tolerance / static_cast<double>(errs.size());
+    FgnSolver solver(ctx, scene, build_particles(scene), model, paths[m]);
+    for (int s = 0; s < 100; ++s) solver.step();
+    EXPECT_EQ(solver.last_stats().removed, 0u) << paths[m];
+  }
+  EXPECT_LT(tol[1], 0.5 * tol[0]) << "default " << tol[0] << ", accurate " << tol[1];
+  EXPECT_LT(tol[1], 0.15);
+  std::printf("pressure tolerance on the small scene: default %.4f, accurate %.4f\n", tol[0], tol[1]);
+}
+
 // Runs the small scene with an FGN model for `steps` steps; returns the fluid positions by id.
 std::vector<Vec3> rollout(Backend backend, const nn::FgnModel& model, int steps, bool fused = false) {
   const Scene scene = parse_scene(small_scene, "small scene");
