@@ -428,10 +428,10 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
   FGN_EXPECTS(st.residual_weight == 0 || st.role == NetRole::pressure,
               "the residual weight (the pressure-equation term of the loss) applies to the pressure net only, not the ",
               nn::to_string(st.role), " net");
-  FGN_EXPECTS(!st.init || st.init->role == st.role, "cannot fine-tune the ", nn::to_string(st.role), " net from a ",
-              st.init ? nn::to_string(st.init->role) : "", " net");
   nn::NetModel net;
   if (st.init) {
+    FGN_EXPECTS(st.init->role == st.role, "cannot fine-tune the ", nn::to_string(st.role), " net from a ",
+                nn::to_string(st.init->role), " net");
     net = *st.init;
   } else {
     nn::NetworkConfig config = st.config;

@@ -32,6 +32,14 @@ struct TrainCommand {
   bool resume = false, overwrite = false, quiet = false, no_divergence = false, message_given = false;
 };
 
+// A model read with --base or --init must have been trained at the data's l0 (and, to start from,
+// at its dt too).
+void expect_trained_like(const std::string& path, const nn::FgnModel& m, const TrainingData& data, bool same_dt) {
+  FGN_EXPECTS(std::abs(m.l0 - data.l0) <= 1e-6f * data.l0 && (!same_dt || std::abs(m.dt - data.dt) <= 1e-6f * data.dt),
+              path, ": trained at l0 = ", m.l0, " m and dt = ", m.dt, " s, the data has l0 = ", data.l0,
+              " m and dt = ", data.dt, " s");
+}
+
 int run_train(const TrainCommand& c) {
   const Backend backend = resolve_backend(c.backend);
   const std::vector<nn::NetRole> roles = nn::parse_net_roles(c.net);
@@ -51,8 +59,7 @@ int run_train(const TrainCommand& c) {
   nn::FgnModel model;
   if (!c.base.empty()) {
     model = nn::load_model(c.base);
-    FGN_EXPECTS(std::abs(model.l0 - data.l0) <= 1e-6f * data.l0, c.base, ": trained at l0 = ", model.l0,
-                ", the data has l0 = ", data.l0);
+    expect_trained_like(c.base, model, data, false);
   }
   nn::FgnModel init;
   if (!c.init.empty()) {
@@ -60,9 +67,7 @@ int run_train(const TrainCommand& c) {
                 "--init keeps the architecture and cutoff of the nets it starts from: drop --layers, --latent, "
                 "--cutoff, --message and --no-divergence");
     init = nn::load_model(c.init);
-    FGN_EXPECTS(std::abs(init.l0 - data.l0) <= 1e-6f * data.l0 && std::abs(init.dt - data.dt) <= 1e-6f * data.dt,
-                c.init, ": trained at l0 = ", init.l0, " m and dt = ", init.dt, " s, the data has l0 = ", data.l0,
-                " m and dt = ", data.dt, " s");
+    expect_trained_like(c.init, init, data, true);
     for (nn::NetRole role : roles)
       FGN_EXPECTS(init.has(role), c.init, ": the model has no ", nn::to_string(role), " network to start from");
   }
