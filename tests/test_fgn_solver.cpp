@@ -37,7 +37,7 @@ const char* small_scene = R"({
 // MPS labels of the small scene, every step for `steps` steps.
 const std::string& small_dataset() {
   static const std::string path = [] {
-    const std::string p = temp_path("fgn_solver_small_dataset.h5");
+    const std::string p = test::test_temp_path("fgn_solver_small_dataset.h5");
     test::write_mps_labels(p, parse_scene(small_scene, "small scene"), 40);
     return p;
   }();

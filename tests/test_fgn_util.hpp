@@ -1,6 +1,8 @@
 // Helpers shared by the FGN tests: a model of untrained nets and MPS labels of a small scene.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include <cstdint>
 #include <string>
 
@@ -15,6 +17,18 @@ namespace fgn::test {
 
 // A path in the test build folder.
 inline std::string temp_path(const std::string& name) { return std::string(FGN_BINARY_DIR) + "/" + name; }
+
+// A path in the test build folder that belongs to the running test alone: ctest runs each test in a
+// process of its own and several at once, so a file that more than one test makes for itself (a
+// dataset cached per process) is named after the test that makes it.
+inline std::string test_temp_path(const std::string& name) {
+  const ::testing::TestInfo* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  if (info == nullptr) return temp_path(name);
+  std::string owner = std::string(info->test_suite_name()) + "." + info->name();
+  for (char& c : owner)
+    if (c == '/') c = '_';  // parameterised tests
+  return temp_path(owner + "." + name);
+}
 
 // The three nets with the paper's architecture and fresh weights (seeded), their outputs scaled down
 // so that the untrained nets stay a perturbation of free fall.

@@ -318,7 +318,7 @@ TEST_F(PressureTrainingTermCuda, AssemblyAndTermAgreeWithCpu) {
 // MPS labels of the tank, every step for 40 steps.
 const std::string& tank_dataset() {
   static const std::string path = [] {
-    const std::string p = temp_path("pressure_residual_dataset.h5");
+    const std::string p = test::test_temp_path("pressure_residual_dataset.h5");
     test::write_mps_labels(p, parse_scene(tank_scene, "tank scene"), 40);
     return p;
   }();
