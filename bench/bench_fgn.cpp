@@ -7,7 +7,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <cstring>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -19,19 +18,9 @@
 #include "fgn/nn/model.hpp"
 #include "fgn/scene.hpp"
 
-namespace {
+#include "bench_util.hpp"
 
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> out;
-  std::size_t start = 0;
-  while (start <= s.size()) {
-    const std::size_t comma = s.find(',', start);
-    out.push_back(s.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
-    if (comma == std::string::npos) break;
-    start = comma + 1;
-  }
-  return out;
-}
+namespace {
 
 fgn::nn::FgnModel untrained_model(float l0, float dt) {
   fgn::nn::FgnModel m;
@@ -75,12 +64,7 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-#if defined(FGN_BUILD_TYPE_NAME)
-  if (std::strcmp(FGN_BUILD_TYPE_NAME, "Release") != 0 && std::strcmp(FGN_BUILD_TYPE_NAME, "RelWithDebInfo") != 0) {
-    std::fprintf(stderr, "refusing to benchmark a %s build\n", FGN_BUILD_TYPE_NAME);
-    return 2;
-  }
-#endif
+  if (!fgn::bench::benchmark_build()) return 2;
   const fgn::Backend backend = fgn::resolve_backend(backend_name);
   std::printf("device: %s\n", fgn::device_description(backend).c_str());
   const auto names = fgn::fgn_stage_names();
@@ -93,7 +77,7 @@ int main(int argc, char** argv) {
   for (std::size_t k = 0; k < names.size(); ++k) std::printf("---|");
   std::printf("---|\n");
   bool first_row = true;
-  for (const std::string& path : split(scenes_arg)) {
+  for (const std::string& path : fgn::bench::split_list(scenes_arg)) {
    for (const bool fused : {false, true}) {
     if (fused && !(with_fused && backend == fgn::Backend::cuda)) continue;
     const fgn::Scene scene = fgn::load_scene(path);

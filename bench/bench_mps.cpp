@@ -19,6 +19,8 @@
 #include "fgn/mps.hpp"
 #include "fgn/scene.hpp"
 
+#include "bench_util.hpp"
+
 namespace {
 
 struct Setting {
@@ -38,18 +40,6 @@ struct Row {
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0.0 : v[v.size() / 2];
-}
-
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> out;
-  std::size_t start = 0;
-  while (start <= s.size()) {
-    const std::size_t comma = s.find(',', start);
-    out.push_back(s.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
-    if (comma == std::string::npos) break;
-    start = comma + 1;
-  }
-  return out;
 }
 
 }  // namespace
@@ -78,19 +68,14 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-#if defined(FGN_BUILD_TYPE_NAME)
-  if (std::strcmp(FGN_BUILD_TYPE_NAME, "Release") != 0 && std::strcmp(FGN_BUILD_TYPE_NAME, "RelWithDebInfo") != 0) {
-    std::fprintf(stderr, "refusing to benchmark a %s build\n", FGN_BUILD_TYPE_NAME);
-    return 2;
-  }
-#endif
+  if (!fgn::bench::benchmark_build()) return 2;
   const fgn::Backend backend = fgn::resolve_backend(backend_name);
   std::printf("device: %s\n", fgn::device_description(backend).c_str());
   const Setting settings[] = {{"train (rtol 1e-5, <=100 it)", 1e-5, true, 100},
                               {"bench (atol 0.1, <=10 it)", 0.1, false, 10}};
   const auto stage_names = fgn::mps_stage_names();
   std::vector<Row> rows;
-  for (const std::string& path : split(scenes_arg)) {
+  for (const std::string& path : fgn::bench::split_list(scenes_arg)) {
     const fgn::Scene base = fgn::load_scene(path);
     const fgn::HostParticles initial = fgn::build_particles(base);
     for (const Setting& st : settings) {

@@ -4,6 +4,8 @@
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -19,6 +21,30 @@ inline void describe_machine() {
 #if defined(FGN_BUILD_TYPE_NAME)
   benchmark::AddCustomContext("fgn_build_type", FGN_BUILD_TYPE_NAME);
 #endif
+}
+
+// False (with a message) for a build that is not optimised: its timings are no benchmark.
+inline bool benchmark_build() {
+#if defined(FGN_BUILD_TYPE_NAME)
+  if (std::strcmp(FGN_BUILD_TYPE_NAME, "Release") != 0 && std::strcmp(FGN_BUILD_TYPE_NAME, "RelWithDebInfo") != 0) {
+    std::fprintf(stderr, "refusing to benchmark a %s build\n", FGN_BUILD_TYPE_NAME);
+    return false;
+  }
+#endif
+  return true;
+}
+
+// The items of a comma-separated list ("a.json,b.json").
+inline std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> out;
+  std::size_t start = 0;
+  while (start <= s.size()) {
+    const std::size_t comma = s.find(',', start);
+    out.push_back(s.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return out;
 }
 
 inline bool backend_usable(Backend b) { return b == Backend::cpu || cuda_device_available(); }

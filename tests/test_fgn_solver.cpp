@@ -23,26 +23,8 @@
 namespace fgn {
 namespace {
 
+using test::small_tank_scene;
 using test::temp_path;
-
-// A column collapsing in a small tank, with a second block falling on it (close pairs).
-const char* small_scene = R"({
-  "physics": {"l0": 0.05, "dt": 0.002},
-  "container": {"min": [0.025, 0.025, 0.025], "max": [0.725, 0.275, 0.625]},
-  "fluid": [{"shape": "box", "min": [0.025, 0.025, 0.025], "max": [0.275, 0.275, 0.375]},
-            {"shape": "box", "min": [0.425, 0.025, 0.325], "max": [0.575, 0.175, 0.475]}],
-  "run": {"steps": 40}
-})";
-
-// MPS labels of the small scene, every step for `steps` steps.
-const std::string& small_dataset() {
-  static const std::string path = [] {
-    const std::string p = test::test_temp_path("fgn_solver_small_dataset.h5");
-    test::write_mps_labels(p, parse_scene(small_scene, "small scene"), 40);
-    return p;
-  }();
-  return path;
-}
 
 TEST(FgnModel, RoundTripsAndRefusesBadFiles) {
   const nn::FgnModel m = test::untrained_model(0.05f, 3);
@@ -89,7 +71,7 @@ TEST(FgnModel, RoundTripsAndRefusesBadFiles) {
   EXPECT_THROW(nn::load_model(temp_path("fgn_model_truncated.h5")), Error);
   EXPECT_THROW(nn::load_model(temp_path("fgn_model_text.h5")), Error);
   // A model for another resolution, or one that lacks a network, does not run a scene.
-  const Scene scene = parse_scene(small_scene, "small scene");
+  const Scene scene = parse_scene(small_tank_scene, "small tank scene");
   EXPECT_NO_THROW(nn::check_model_for_scene(r, path, scene));
   nn::FgnModel coarse = r;
   coarse.l0 = 0.1f;
@@ -181,7 +163,7 @@ TEST(FgnStep, ScatterPressureScalesByTheTrainingStep) {
 }
 
 TEST(FgnTraining, LowersTheLossAndResumesFromACheckpoint) {
-  const TrainingData data = load_training_data({small_dataset()});
+  const TrainingData data = load_training_data({test::small_tank_labels()});
   ASSERT_EQ(data.frames(), 40u);
   Context ctx(Backend::cpu);
   // The pressure net with and without its divergence feature.
@@ -239,7 +221,7 @@ TEST(FgnTraining, LowersTheLossAndResumesFromACheckpoint) {
 }
 
 TEST(FgnTraining, FineTuningStartsFromTheGivenNet) {
-  const TrainingData data = load_training_data({small_dataset()});
+  const TrainingData data = load_training_data({test::small_tank_labels()});
   Context ctx(Backend::cpu);
   TrainSettings st;
   st.role = nn::NetRole::pressure;
@@ -278,8 +260,8 @@ TEST(FgnTraining, FineTuningStartsFromTheGivenNet) {
 // The shipped models on labels they never saw (the small scene): the accurate model's pressure net
 // solves the frames' pressure equations far better than the default's, and both models roll out.
 TEST(ShippedModels, AccurateModelSolvesThePressureEquationBetter) {
-  const TrainingData data = load_training_data({small_dataset()});
-  const Scene scene = parse_scene(small_scene, "small scene");
+  const TrainingData data = load_training_data({test::small_tank_labels()});
+  const Scene scene = parse_scene(small_tank_scene, "small tank scene");
   Context ctx(Backend::cpu);
   double tol[2] = {0, 0};
   const char* paths[2] = {"models/fgn_default.h5", "models/fgn_accurate.h5"};
@@ -299,7 +281,7 @@ TEST(ShippedModels, AccurateModelSolvesThePressureEquationBetter) {
 
 // Runs the small scene with an FGN model for `steps` steps; returns the fluid positions by id.
 std::vector<Vec3> rollout(Backend backend, const nn::FgnModel& model, int steps, bool fused = false) {
-  const Scene scene = parse_scene(small_scene, "small scene");
+  const Scene scene = parse_scene(small_tank_scene, "small tank scene");
   const HostParticles initial = build_particles(scene);
   Context ctx(backend);
   FgnSolver solver(ctx, scene, initial, model, "test model");
@@ -319,7 +301,7 @@ std::vector<Vec3> rollout(Backend backend, const nn::FgnModel& model, int steps,
 // A solver given other particles (reset_particles) steps exactly as a new solver built on them.
 TEST(FgnSolver, ResetParticlesStepsAsANewSolver) {
   const nn::FgnModel m = test::untrained_model(0.05f, 11);
-  const Scene scene = parse_scene(small_scene, "small scene");
+  const Scene scene = parse_scene(small_tank_scene, "small tank scene");
   const HostParticles initial = build_particles(scene);
   Context ctx(Backend::cpu);
   FgnSolver first(ctx, scene, initial, m, "test model");
@@ -345,7 +327,7 @@ TEST(FgnSolver, ResetParticlesStepsAsANewSolver) {
 
 TEST(FgnSolver, RolloutFallsUnderGravityOnTheCpu) {
   const nn::FgnModel m = test::untrained_model(0.05f, 11);
-  const Scene scene = parse_scene(small_scene, "small scene");
+  const Scene scene = parse_scene(small_tank_scene, "small tank scene");
   const HostParticles initial = build_particles(scene);
   const auto x = rollout(Backend::cpu, m, 30);
   double dz = 0;
@@ -437,7 +419,7 @@ namespace {
 TEST(FgnSolver, GuardSlowsRunawayParticlesInsteadOfStopping) {
   nn::FgnModel m = test::untrained_model(0.05f, 11);
   for (float& s : m.slot(nn::NetRole::collision)->output_std) s = 10.f;
-  Scene scene = parse_scene(small_scene, "small scene");
+  Scene scene = parse_scene(small_tank_scene, "small tank scene");
   scene.solver.max_speed = 2.f;
   const HostParticles initial = build_particles(scene);
   Context ctx(Backend::cpu);
@@ -468,7 +450,7 @@ TEST(FgnSolver, GuardSlowsRunawayParticlesInsteadOfStopping) {
 
 TEST(MpsSolver, GuardClampsATooLargeTimeStep) {
   // dt = 20 ms is far beyond the dam collapse's stability limit; the guard keeps the run going.
-  Scene scene = parse_scene(small_scene, "small scene");
+  Scene scene = parse_scene(small_tank_scene, "small tank scene");
   scene.physics.dt = 0.02f;
   scene.solver.max_speed = 3.f;
   const HostParticles initial = build_particles(scene);

@@ -58,4 +58,25 @@ inline void write_mps_labels(const std::string& path, const Scene& scene, int st
   writer.close();
 }
 
+// A column collapsing in a small tank, with a second block falling on it (close pairs): the scene of
+// the FGN and training tests.
+inline constexpr const char* small_tank_scene = R"({
+  "physics": {"l0": 0.05, "dt": 0.002},
+  "container": {"min": [0.025, 0.025, 0.025], "max": [0.725, 0.275, 0.625]},
+  "fluid": [{"shape": "box", "min": [0.025, 0.025, 0.025], "max": [0.275, 0.275, 0.375]},
+            {"shape": "box", "min": [0.425, 0.025, 0.325], "max": [0.575, 0.175, 0.475]}],
+  "run": {"steps": 40}
+})";
+
+// MPS labels of the small tank, every step for 40 steps: made once per test process, by the first
+// test that asks.
+inline const std::string& small_tank_labels() {
+  static const std::string path = [] {
+    const std::string p = test_temp_path("small_tank_labels.h5");
+    write_mps_labels(p, parse_scene(small_tank_scene, "small tank scene"), 40);
+    return p;
+  }();
+  return path;
+}
+
 }  // namespace fgn::test

@@ -30,15 +30,6 @@ namespace {
 
 using test::temp_path;
 
-// A column collapsing in a small tank, with a second block falling on it.
-const char* tank_scene = R"({
-  "physics": {"l0": 0.05, "dt": 0.002},
-  "container": {"min": [0.025, 0.025, 0.025], "max": [0.725, 0.275, 0.625]},
-  "fluid": [{"shape": "box", "min": [0.025, 0.025, 0.025], "max": [0.275, 0.275, 0.375]},
-            {"shape": "box", "min": [0.425, 0.025, 0.325], "max": [0.575, 0.175, 0.475]}],
-  "run": {"steps": 40}
-})";
-
 // The state (x**, u**) of an MPS step of the tank and the unclamped pressure solution, per particle.
 struct PressureFrame {
   Scene scene;
@@ -50,7 +41,7 @@ struct PressureFrame {
 const PressureFrame& tank_frame() {
   static const PressureFrame frame = [] {
     PressureFrame fr;
-    fr.scene = parse_scene(tank_scene, "tank scene");
+    fr.scene = parse_scene(test::small_tank_scene, "small tank scene");
     fr.scene.solver.mps.cg_tolerance = 1e-7;
     const HostParticles init = build_particles(fr.scene);
     Context ctx(Backend::cpu);
@@ -315,16 +306,6 @@ TEST_F(PressureTrainingTermCuda, AssemblyAndTermAgreeWithCpu) {
   EXPECT_EQ(again, dg);
 }
 
-// MPS labels of the tank, every step for 40 steps.
-const std::string& tank_dataset() {
-  static const std::string path = [] {
-    const std::string p = test::test_temp_path("pressure_residual_dataset.h5");
-    test::write_mps_labels(p, parse_scene(tank_scene, "tank scene"), 40);
-    return p;
-  }();
-  return path;
-}
-
 TrainSettings pressure_settings(int epochs) {
   TrainSettings st;
   st.role = nn::NetRole::pressure;
@@ -345,7 +326,7 @@ double mean_tolerance(Context& ctx, const TrainingData& data, const nn::NetModel
 }
 
 TEST(TrainingPressureResidual, ZeroWeightIsTheMseLossAndOtherNetsRefuseIt) {
-  const TrainingData data = load_training_data({tank_dataset()});
+  const TrainingData data = load_training_data({test::small_tank_labels()});
   Context ctx(Backend::cpu);
   TrainSettings st = pressure_settings(2);
   std::vector<EpochReport> plain, zero, weighted;
@@ -383,7 +364,7 @@ TEST(TrainingPressureResidual, LowersTheToleranceOfThePrediction) {
   // ‖A p̂ − b‖/‖b‖ of the prediction on the training and the held-out frames. Observed with α = 10:
   // 0.255 → 0.213 on the training frames (× 0.84) and 0.443 → 0.417 held out (× 0.94); α = 1 and 100
   // give about the same. A net of this reach cannot solve the equation, so the gain is modest.
-  const TrainingData data = load_training_data({tank_dataset()});
+  const TrainingData data = load_training_data({test::small_tank_labels()});
   Context ctx(Backend::cpu);
   TrainSettings st = pressure_settings(6);
   const nn::NetModel mse = train_network(ctx, data, st, nullptr);
@@ -401,7 +382,7 @@ TEST(TrainingPressureResidualCuda, TrainsAsOnTheCpu) {
   // Two epochs with the term on both backends: the same losses and residuals up to the float
   // rounding the runs accumulate (the GPU's reductions add in another order).
   FGN_REQUIRE_CUDA();
-  const TrainingData data = load_training_data({tank_dataset()});
+  const TrainingData data = load_training_data({test::small_tank_labels()});
   TrainSettings st = pressure_settings(2);
   st.residual_weight = 1.0;
   Context cpu(Backend::cpu), gpu(Backend::cuda);
