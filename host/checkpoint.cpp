@@ -5,7 +5,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -24,15 +23,6 @@ static_assert(sizeof(Vec3) == 3 * sizeof(float), "Vec3 arrays are written as (N,
 static_assert(sizeof(ParticleKind) == 1, "kinds are written as uint8");
 
 constexpr const char* format_name = "fgn-checkpoint";
-
-std::string utc_now_iso8601() {
-  const std::time_t now = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&now, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
 
 std::string format_value(double v, int digits) {
   char buf[40];
@@ -120,7 +110,7 @@ void write_checkpoint(const std::string& path, const Checkpoint& ck) {
     h5::write_attribute_int64(file, "cg_max_iterations", r.cg_max_iterations);
     h5::write_attribute_int64(file, "guard", r.guard ? 1 : 0);
     h5::write_attribute_string(file, "git_commit", git_commit());
-    h5::write_attribute_string(file, "created", utc_now_iso8601());
+    h5::write_attribute_string(file, "created", utc_timestamp());
     h5::write_attribute_string(file, "fgn_version", version_string);
     h5::check(file.close(), tmp, "cannot close the new checkpoint file");
   } catch (const Error& e) {

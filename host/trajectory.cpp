@@ -30,13 +30,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <limits>
 #include <system_error>
 #include <thread>
 
+#include "fgn/build_info.hpp"
 #include "fgn/config.hpp"
 #include "fgn/error.hpp"
 #include "hdf5_util.hpp"
@@ -75,15 +75,6 @@ struct FrameRecord {
   double time = 0;
   std::uint64_t offset = 0, count = 0;
 };
-
-std::string utc_now_iso8601() {
-  const std::time_t now = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&now, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
 
 bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
@@ -318,7 +309,7 @@ void TrajectoryWriter::Impl::create(const TrajectoryMetadata& md, const HostPart
   h5::write_attribute_string(file, "solver", md.solver);
   h5::write_attribute_string(file, "backend", md.backend);
   h5::write_attribute_string(file, "git_commit", md.git_commit);
-  h5::write_attribute_string(file, "created", utc_now_iso8601());
+  h5::write_attribute_string(file, "created", utc_timestamp());
   h5::write_attribute_string(file, "fgn_version", version_string);
 
   h5::check(file.close(), path, "cannot close the new trajectory file");

@@ -12,6 +12,7 @@
 #include <memory>
 #include <sstream>
 #include <string>
+#include <utility>
 
 #include "cli/commands.hpp"
 #include "cli/output_file.hpp"
@@ -101,23 +102,31 @@ struct Runner {
   virtual SolverState state() const = 0;
 };
 
-struct MpsRunner : Runner {
-  MpsSolver s;
-  double iterations = 0, worst = 0;
-  int capped = 0;
-  std::int64_t taken = 0;  // steps of this run (a resumed run counts from its checkpoint)
-  MpsRunner(Context& ctx, const Scene& scene, const HostParticles& initial, bool timing, bool guard)
-      : s(ctx, scene, initial) {
-    s.enable_timing(timing);
-    s.set_guard(guard);
-  }
-  MpsRunner(Context& ctx, const Scene& scene, const SolverState& state, bool timing, bool guard)
-      : s(ctx, scene, state) {
+// The accessors that both solvers answer alike.
+template <class Solver>
+struct SolverRunner : Runner {
+  Solver s;
+  template <class... Args>
+  SolverRunner(bool timing, bool guard, Args&&... args) : s(std::forward<Args>(args)...) {
     s.enable_timing(timing);
     s.set_guard(guard);
   }
   SolverState state() const override { return s.state(); }
   std::uint32_t clamped() const override { return s.last_stats().clamped; }
+  const ParticleSet& particles() const override { return s.particles(); }
+  std::int64_t steps_taken() const override { return s.steps_taken(); }
+  double time() const override { return s.time(); }
+  float max_speed() const override { return s.last_stats().max_speed; }
+  std::size_t fluid() const override { return s.last_stats().fluid; }
+  std::size_t removed() const override { return s.last_stats().removed; }
+  const StageTimer* timer() const override { return s.timer(); }
+};
+
+struct MpsRunner : SolverRunner<MpsSolver> {
+  double iterations = 0, worst = 0;
+  int capped = 0;
+  std::int64_t taken = 0;  // steps of this run (a resumed run counts from its checkpoint)
+  using SolverRunner::SolverRunner;
   void step() override {
     s.step();
     const MpsStepStats& st = s.last_stats();
@@ -126,12 +135,6 @@ struct MpsRunner : Runner {
     worst = std::max(worst, st.cg_relative_residual);
     if (!st.cg_converged) ++capped;
   }
-  const ParticleSet& particles() const override { return s.particles(); }
-  std::int64_t steps_taken() const override { return s.steps_taken(); }
-  double time() const override { return s.time(); }
-  float max_speed() const override { return s.last_stats().max_speed; }
-  std::size_t fluid() const override { return s.last_stats().fluid; }
-  std::size_t removed() const override { return s.last_stats().removed; }
   const char* log_header() const override {
     return "step,time_s,cg_iterations,cg_converged,cg_residual,cg_relative_residual,unknowns,max_speed,fluid,removed,"
            "clamped,emitted,drained";
@@ -154,32 +157,11 @@ struct MpsRunner : Runner {
       << " steps at the iteration cap)";
     return d.str();
   }
-  const StageTimer* timer() const override { return s.timer(); }
 };
 
-struct FgnRunner : Runner {
-  FgnSolver s;
-  FgnRunner(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& m,
-            const std::string& path, bool timing, bool guard)
-      : s(ctx, scene, initial, m, path) {
-    s.enable_timing(timing);
-    s.set_guard(guard);
-  }
-  FgnRunner(Context& ctx, const Scene& scene, const SolverState& state, const nn::FgnModel& m,
-            const std::string& path, bool timing, bool guard)
-      : s(ctx, scene, state, m, path) {
-    s.enable_timing(timing);
-    s.set_guard(guard);
-  }
-  SolverState state() const override { return s.state(); }
-  std::uint32_t clamped() const override { return s.last_stats().clamped; }
+struct FgnRunner : SolverRunner<FgnSolver> {
+  using SolverRunner::SolverRunner;
   void step() override { s.step(); }
-  const ParticleSet& particles() const override { return s.particles(); }
-  std::int64_t steps_taken() const override { return s.steps_taken(); }
-  double time() const override { return s.time(); }
-  float max_speed() const override { return s.last_stats().max_speed; }
-  std::size_t fluid() const override { return s.last_stats().fluid; }
-  std::size_t removed() const override { return s.last_stats().removed; }
   const char* log_header() const override {
     return "step,time_s,collision_pairs,pressure_nodes,max_speed,fluid,removed,clamped,emitted,drained";
   }
@@ -195,7 +177,6 @@ struct FgnRunner : Runner {
     return d.str();
   }
   std::string summary() const override { return "FGN"; }
-  const StageTimer* timer() const override { return s.timer(); }
 };
 
 std::string read_text(const std::string& path) {
@@ -530,13 +511,13 @@ int run_simulation(const SimulateOptions& o) {
   if (solver == "fgn") {
     const nn::FgnModel model = nn::load_model(model_path);
     if (resuming)
-      run = std::make_unique<FgnRunner>(ctx, scene, resumed.state, model, model_path, o.timing, o.guard);
+      run = std::make_unique<FgnRunner>(o.timing, o.guard, ctx, scene, resumed.state, model, model_path);
     else
-      run = std::make_unique<FgnRunner>(ctx, scene, initial, model, model_path, o.timing, o.guard);
+      run = std::make_unique<FgnRunner>(o.timing, o.guard, ctx, scene, initial, model, model_path);
   } else if (resuming) {
-    run = std::make_unique<MpsRunner>(ctx, scene, resumed.state, o.timing, o.guard);
+    run = std::make_unique<MpsRunner>(o.timing, o.guard, ctx, scene, resumed.state);
   } else {
-    run = std::make_unique<MpsRunner>(ctx, scene, initial, o.timing, o.guard);
+    run = std::make_unique<MpsRunner>(o.timing, o.guard, ctx, scene, initial);
   }
 
   const TrajectoryMetadata meta = run_metadata(scene, solver, to_string(backend));
