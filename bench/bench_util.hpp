@@ -5,11 +5,11 @@
 
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <string>
 #include <vector>
 
 #include "fgn/backend.hpp"
+#include "fgn/build_info.hpp"
 #include "fgn/vec3.hpp"
 
 namespace fgn::bench {
@@ -18,20 +18,14 @@ namespace fgn::bench {
 inline void describe_machine() {
   benchmark::AddCustomContext("fgn_cpu", device_description(Backend::cpu));
   benchmark::AddCustomContext("fgn_gpu", cuda_device_available() ? device_description(Backend::cuda) : "none");
-#if defined(FGN_BUILD_TYPE_NAME)
-  benchmark::AddCustomContext("fgn_build_type", FGN_BUILD_TYPE_NAME);
-#endif
+  benchmark::AddCustomContext("fgn_build_type", build_type());
 }
 
 // False (with a message) for a build that is not optimised: its timings are no benchmark.
 inline bool benchmark_build() {
-#if defined(FGN_BUILD_TYPE_NAME)
-  if (std::strcmp(FGN_BUILD_TYPE_NAME, "Release") != 0 && std::strcmp(FGN_BUILD_TYPE_NAME, "RelWithDebInfo") != 0) {
-    std::fprintf(stderr, "refusing to benchmark a %s build\n", FGN_BUILD_TYPE_NAME);
-    return false;
-  }
-#endif
-  return true;
+  if (optimised_build()) return true;
+  std::fprintf(stderr, "refusing to benchmark a %s build\n", build_type());
+  return false;
 }
 
 // The items of a comma-separated list ("a.json,b.json").

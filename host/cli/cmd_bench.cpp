@@ -29,8 +29,7 @@ struct BenchOptions {
 };
 
 void run(const BenchOptions& o) {
-  const bool benchmark_build = std::string(build_type()) == "Release" || std::string(build_type()) == "RelWithDebInfo";
-  FGN_EXPECTS(benchmark_build || o.quick, "fgn bench: this is a ", build_type(),
+  FGN_EXPECTS(optimised_build() || o.quick, "fgn bench: this is a ", build_type(),
               " build; its timings are not a benchmark (build with -DCMAKE_BUILD_TYPE=Release, or pass --quick to "
               "test the harness only)");
   std::vector<const bench::SuiteEntry*> chosen;
