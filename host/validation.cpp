@@ -50,6 +50,41 @@ DamBreakSeries dam_break_series(const TrajectoryReader& run, const DamBreakGeome
   return s;
 }
 
+double least_squares_slope(const std::vector<double>& x, const std::vector<double>& y, double x_from, double x_to) {
+  double n = 0, sx = 0, sy = 0;
+  for (std::size_t i = 0; i < x.size() && i < y.size(); ++i)
+    if (x[i] >= x_from && x[i] <= x_to && std::isfinite(y[i])) {
+      n += 1;
+      sx += x[i];
+      sy += y[i];
+    }
+  if (n < 2) return nan;
+  const double mx = sx / n, my = sy / n;
+  double sxy = 0, sxx = 0;
+  for (std::size_t i = 0; i < x.size() && i < y.size(); ++i)
+    if (x[i] >= x_from && x[i] <= x_to && std::isfinite(y[i])) {
+      sxy += (x[i] - mx) * (y[i] - my);
+      sxx += (x[i] - mx) * (x[i] - mx);
+    }
+  return sxx > 0 ? sxy / sxx : nan;
+}
+
+double front_speed(const DamBreakSeries& s, const DamBreakGeometry& geo, double T_from, double T_to) {
+  const DamBreakCurves c = dimensionless(s, geo);
+  return least_squares_slope(c.T, c.Z, T_from, T_to);
+}
+
+DamBreakCurves dimensionless(const DamBreakSeries& s, const DamBreakGeometry& geo) {
+  DamBreakCurves c;
+  for (std::size_t k = 0; k < s.t.size(); ++k) {
+    c.T.push_back(s.t[k] * std::sqrt(2 * geo.g / geo.a));
+    c.Z.push_back((s.front[k] - geo.back_wall_x) / geo.a);
+    c.tau.push_back(s.t[k] * std::sqrt(geo.g / geo.a));
+    c.H.push_back((s.height[k] - geo.floor_z) / (geo.height_ratio * geo.a));
+  }
+  return c;
+}
+
 CsvTable read_csv_table(const std::string& path) {
   std::ifstream in(path);
   FGN_EXPECTS(in.good(), "cannot open data file ", path);
@@ -87,12 +122,9 @@ CsvTable read_csv_table(const std::string& path) {
 std::vector<ValidationCurve> compare_dam_break(const DamBreakSeries& s, const DamBreakGeometry& geo,
                                                const std::string& data_dir, double front_T_limit) {
   const double a = geo.a;
-  // Simulated curves in the experiments' variables.
-  std::vector<double> Z, H;
-  for (std::size_t k = 0; k < s.t.size(); ++k) {
-    Z.push_back((s.front[k] - geo.back_wall_x) / a);
-    H.push_back((s.height[k] - geo.floor_z) / (geo.height_ratio * a));
-  }
+  const DamBreakCurves sim_curves = dimensionless(s, geo);
+  const std::vector<double>& Z = sim_curves.Z;
+  const std::vector<double>& H = sim_curves.H;
   std::vector<ValidationCurve> curves;
   // x_to_dimless turns the file's abscissa into T (front) or τ (column); t_per_dimless turns that into
   // seconds of this run.
@@ -122,6 +154,30 @@ std::vector<ValidationCurve> compare_dam_break(const DamBreakSeries& s, const Da
       }
     }
     c.rms = c.points_used ? std::sqrt(sum2 / static_cast<double>(c.points_used)) : nan;
+    c.shift = c.rms_shifted = nan;
+    if (front && c.points_used > 0) {
+      // Z(T − shift), with the column still standing (Z = 1) before the run's first frame.
+      auto rms_at = [&](double shift) {
+        double sq = 0;
+        std::size_t n = 0;
+        for (std::size_t i = 0; i < c.x.size(); ++i) {
+          if (!(c.x[i] <= limit)) continue;
+          const double t = (c.x[i] - shift) * t_per_dimless;
+          const double sim = !s.t.empty() && t < s.t.front() ? 1.0 : interpolate(s.t, Z, t);
+          if (!std::isfinite(sim)) return nan;
+          sq += (sim - c.y_data[i]) * (sim - c.y_data[i]);
+          ++n;
+        }
+        return n ? std::sqrt(sq / static_cast<double>(n)) : nan;
+      };
+      for (int k = -300; k <= 300; ++k) {
+        const double r = rms_at(k * 1e-3);
+        if (std::isfinite(r) && !(r >= c.rms_shifted)) {
+          c.rms_shifted = r;
+          c.shift = k * 1e-3;
+        }
+      }
+    }
     curves.push_back(std::move(c));
   };
   const double t_per_T = 1.0 / std::sqrt(2.0 * geo.g / a);   // T = t sqrt(2g/a)

@@ -123,6 +123,11 @@ if has validate; then
   step validate 120 "$work/validate.log" "$fgn" validate dam-break "$work/dam_break_2d.h5" \
     --scene scenes/validation/dam_break_2d.json --out "$work"
   grep -E '^\||PASS|FAIL|done:' "$work/validate.log" | tee -a "$summary"
+  # The resolution study beyond what the CPU reaches (validation/README.md): a/25, a/50 and a/100.
+  step resolution_study 500 "$work/validate.log" env FGN="$fgn" FGN_BACKEND=cuda scripts/dam-break-resolution.sh \
+    "$work/resolution" l0_01 l0_005 l0_0025
+  grep -E '^\| ' "$work/resolution/validation.md" 2>/dev/null | tail -4 | tee -a "$summary"
+  cp "$work"/resolution/dam_break_runs.csv "$work"/resolution/dam_break_front_runs.png "$out/" 2>/dev/null
 fi
 
 if has model; then

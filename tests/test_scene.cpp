@@ -87,10 +87,12 @@ const std::map<std::string, Counts>& expected_counts() {
     t["reference_water_box.json"] = {9000, 23560, 28296};
     t["validation/dam_break_2d.json"] = fluid(25 * 4 * 50) + open_tank(125, 4, 100);
     t["validation/dam_break_2d_coarse.json"] = fluid(10 * 4 * 20) + open_tank(50, 4, 25);
-    // The resolution study at a = 0.25 m (validation/README.md): l0 = 0.025, a/15, 0.0125 m.
-    t["validation/dam_break_2d_l0_025.json"] = fluid(10 * 4 * 20) + open_tank(50, 4, 40);
-    t["validation/dam_break_2d_l0_0167.json"] = fluid(15 * 4 * 30) + open_tank(75, 4, 60);
-    t["validation/dam_break_2d_l0_0125.json"] = fluid(20 * 4 * 40) + open_tank(100, 4, 80);
+    // The resolution study at a = 0.25 m (validation/README.md): l0 = a/N for N = 10, 15, 20, 30, 35,
+    // 40, 50, 100: N × 4 × 2N fluid in a tank of 5N × 4 × 4N.
+    for (const auto& [file, n] : std::vector<std::pair<const char*, std::size_t>>{
+             {"025", 10}, {"0167", 15}, {"0125", 20}, {"0083", 30}, {"0071", 35}, {"00625", 40}, {"005", 50},
+             {"0025", 100}})
+      t[detail::concat("validation/dam_break_2d_l0_", file, ".json")] = fluid(n * 4 * 2 * n) + open_tank(5 * n, 4, 4 * n);
 
     // Training and test scenes (reference §8): 3 × 2 m tanks are 60 × 40 cells, 2 × 2 m tanks 40 × 40,
     // walls to z = 2.05 m (41 levels). The tank counts equal the reference's (22688 wall / 25792 dummy

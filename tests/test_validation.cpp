@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <vector>
 
 #include "fgn/mps.hpp"
 #include "fgn/scene.hpp"
@@ -81,6 +82,58 @@ TEST(Validation, CoarseDamBreakFollowsMartinMoyce) {
     }
   }
   EXPECT_TRUE(found);
+}
+
+// A front that leads Martin & Moyce's Table 2 by a known time: the analysis finds the shift and, with
+// it, the data; the front speed of a steady surge is its slope.
+TEST(Validation, TimeShiftAnalysisFindsAKnownLead) {
+  const CsvTable tab = read_csv_table(test::source_path("validation/data/martin_moyce_1952_table2_surge_front.csv"));
+  std::vector<double> Tx{0.0}, Zx{1.0};  // the experiment, piecewise linear from Z = 1 at T = 0
+  for (const auto& row : tab.rows) {
+    Tx.push_back(row[0]);
+    Zx.push_back(row[1]);
+  }
+  auto experiment = [&](double T) {
+    std::size_t k = 1;
+    while (k + 1 < Tx.size() && Tx[k] < T) ++k;
+    return Zx[k - 1] + (T - Tx[k - 1]) / (Tx[k] - Tx[k - 1]) * (Zx[k] - Zx[k - 1]);
+  };
+  DamBreakGeometry geo;
+  geo.a = 0.25;
+  geo.l0 = 0.01;
+  const double T_per_t = std::sqrt(2 * geo.g / geo.a), lead = 0.12;
+  DamBreakSeries s;
+  for (int k = 0; k <= 500; ++k) {
+    const double t = k * 1e-3, T = t * T_per_t;
+    s.t.push_back(t);
+    s.front.push_back(geo.a * (T <= 0 ? 1.0 : experiment(T + lead)));
+    s.height.push_back(2 * geo.a);
+  }
+  const auto curves = compare_dam_break(s, geo, test::source_path("validation/data"));
+  bool found = false;
+  for (const auto& c : curves) {
+    if (c.name.find("Table 2") != std::string::npos) {
+      found = true;
+      EXPECT_GT(c.rms, 0.05);  // the lead shows in the metric
+      EXPECT_NEAR(c.shift, lead, 2e-3);
+      EXPECT_LT(c.rms_shifted, 0.01);
+    }
+    if (c.name.find("Table 6") != std::string::npos) {
+      EXPECT_TRUE(std::isnan(c.shift));  // not a front
+    }
+  }
+  EXPECT_TRUE(found);
+
+  // A steady surge Z = 1 + 1.4 T: its speed, over any window.
+  DamBreakSeries steady;
+  for (int k = 0; k <= 100; ++k) {
+    const double t = k * 5e-3;
+    steady.t.push_back(t);
+    steady.front.push_back(geo.a * (1 + 1.4 * t * T_per_t));
+    steady.height.push_back(geo.a);
+  }
+  EXPECT_NEAR(front_speed(steady, geo, 2.0, 3.3), 1.4, 1e-9);
+  EXPECT_TRUE(std::isnan(least_squares_slope({1.0}, {2.0}, 0.0, 5.0)));  // one point has no slope
 }
 
 }  // namespace

@@ -34,6 +34,13 @@ struct DamBreakSeries {
 // wall, likewise with two neighbours.
 DamBreakSeries dam_break_series(const TrajectoryReader& run, const DamBreakGeometry& geo);
 
+// A series in the experiments' variables: Z = x/a and H = η/(n²a) against T = t √(2g/a) and
+// τ = t √(g/a), x from the back wall and η from the floor.
+struct DamBreakCurves {
+  std::vector<double> T, Z, tau, H;
+};
+DamBreakCurves dimensionless(const DamBreakSeries& s, const DamBreakGeometry& geo);
+
 // One experimental curve and the simulation at its points.
 struct ValidationCurve {
   std::string name;            // data file stem
@@ -42,7 +49,21 @@ struct ValidationCurve {
   double rms = 0.0;            // RMS of y_sim − y_data over the points with x ≤ x_limit
   double x_limit = 0.0;
   std::size_t points_used = 0;
+  // Surge-front curves only (NaN for the column height): the time origin's analysis, not part of the
+  // pass/fail metric. The simulated curve delayed by `shift` (in T), Z(T − shift) with Z = 1 before
+  // the run starts, with the shift in [−0.3, 0.3] (steps of 0.001) that minimises the RMS over the
+  // same points, and that RMS. A positive shift means the simulated front leads.
+  double shift = 0.0;
+  double rms_shifted = 0.0;
 };
+
+// Least-squares slope of y over x, over the points with x_from ≤ x ≤ x_to and y finite (NaN for
+// fewer than two).
+double least_squares_slope(const std::vector<double>& x, const std::vector<double>& y, double x_from, double x_to);
+
+// The simulated front speed dZ/dT: the least-squares slope of Z(T) over the run's frames with
+// T_from ≤ T ≤ T_to.
+double front_speed(const DamBreakSeries& s, const DamBreakGeometry& geo, double T_from, double T_to);
 
 // Reads a data CSV (comment lines start with '#', one header line, numeric columns). For files
 // with a leading column naming the column size (Martin & Moyce Fig. 3: a_inch,T,Z), only rows with

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The command line as a user runs it, on the CPU, on a small scene: MPS run, labels, training of all
-# three nets, an FGN run with that model, every fgn eval, a picture, quick benchmark suites and stress cases; then bad input, which must fail
+# three nets, an FGN run with that model, every fgn eval, a picture, a dam-break validation of two runs, quick
+# benchmark suites and stress cases; then bad input, which must fail
 # with exit status 2 and a message naming the file and the key.
 #   tests/cli/smoke.sh FGN_BINARY WORK_DIR
 set -euo pipefail
@@ -81,6 +82,19 @@ expect_error_early "$fgn" generate moving.json --steps 5 --backend cpu -o moving
 for f in bench/results.json bench/results.md; do [ -s "$f" ] || fail "bench did not write $f"; done
 grep -q '"breakdown"' bench/results.json && grep -q '"kernels"' bench/results.json || fail "bench results miss a suite"
 grep -q "## kernels" bench/results.md || fail "bench results.md has no kernels section"
+# Two runs of the tank as a dam break (its first block stands at the back wall), compared in one
+# report; the tank is no experiment, so the verdict may be either.
+mkdir -p validate
+set +e
+"$fgn" validate dam-break mps.h5 fgn.h5 --scene tank.json --out validate > validate.md
+rc=$?
+set -e
+[ $rc -le 1 ] || fail "validate dam-break exited with $rc"
+for f in mps_dam_break_series.csv fgn_dam_break_front.png dam_break_runs.csv dam_break_front_runs.png dam_break_column_runs.png; do
+  [ -s "validate/$f" ] || fail "validate dam-break did not write $f"
+done
+[ "$(wc -l < validate/dam_break_runs.csv)" -eq 3 ] || fail "validate dam-break should list 2 runs"
+grep -q "best-fit time shift" validate.md || fail "validate dam-break printed no time-shift analysis"
 "$fgn" stress hard --quick --steps 5 --backend cpu -o stress --quiet
 grep -q "single_particle" stress/stress.md && [ -s stress/stress.json ] || fail "stress wrote no report"
 grep -q "| small_tank_single_particle | FGN | 2 | 5 |" stress/stress.md || fail "stress: a lone particle did not run its 5 steps"
@@ -108,6 +122,7 @@ expect_error "model.h5" "$fgn" eval nets --model model.h5 --data model.h5 --back
 expect_error "pressure net only" "$fgn" train --net all --residual-weight 1 --data labels.h5 --backend cpu -o bad.h5 --quiet
 expect_error "drop --layers" "$fgn" train --net pressure --init model.h5 --layers 3 --data labels.h5 --backend cpu -o bad.h5 --quiet
 expect_error "no advection network" "$fgn" train --net advection --init tuned_p.h5 --data labels.h5 --backend cpu -o bad.h5 --quiet
+expect_error "2 runs and 3 scenes" "$fgn" validate dam-break mps.h5 fgn.h5 --scene tank.json tank.json tank.json --out validate
 expect_error "nosuch" "$fgn" bench nosuch --quick -o bench
 expect_error "nosuch" "$fgn" stress nosuch --quick -o stress
 expect_error "missing.h5" "$fgn" bench breakdown --quick --model missing.h5 -o bench
