@@ -62,7 +62,8 @@ std::string number_or_dash(double v, const char* format = "%.3f") {
 bool is_front(const ValidationCurve& c) { return c.x_label.rfind("T", 0) == 0; }
 bool is_table2(const ValidationCurve& c) { return is_front(c) && c.name.find("Table 2") != std::string::npos; }
 
-// One run against the experiments: its CSV files and plots (names prefixed with `prefix`) and its table.
+// One run against the experiments: its CSV files and plots (names prefixed with `prefix`) and its
+// table; `name` tells it apart from the other runs.
 struct RunResult {
   std::string label;       // the run's file stem and resolution, for tables
   std::string resolution;  // "a/25"
@@ -74,7 +75,7 @@ struct RunResult {
 };
 
 RunResult validate_run(const ValidateOptions& o, const std::string& run_path, const std::string& scene_path,
-                       const std::string& data_dir, const std::string& prefix) {
+                       const std::string& data_dir, const std::string& name, const std::string& prefix) {
   const Scene scene = load_scene(scene_path);
   const DamBreakGeometry geo = geometry_of(scene);
   const TrajectoryReader run(run_path);
@@ -85,7 +86,7 @@ RunResult validate_run(const ValidateOptions& o, const std::string& run_path, co
   r.sim = dimensionless(s, geo);
   r.l0 = geo.l0;
   r.resolution = detail::concat("a/", std::lround(geo.a / geo.l0));
-  r.label = detail::concat(stem_of(run_path), " (l0 = ", r.resolution, ")");
+  r.label = detail::concat(name, " (l0 = ", r.resolution, ")");
   r.speed = front_speed(s, geo, speed_from_T, o.front_limit);
 
   const std::string series_csv = o.out_dir + "/" + prefix + "dam_break_series.csv";
@@ -233,10 +234,10 @@ int run_validate(const ValidateOptions& o) {
   std::sort(sorted.begin(), sorted.end());
   const bool stems_repeat = std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end();
   for (std::size_t k = 0; k < o.runs.size(); ++k) {
-    const std::string prefix = o.runs.size() == 1 ? ""
-                               : stems_repeat     ? detail::concat(k + 1, "_", stems[k], "_")
-                                                  : stems[k] + "_";
-    results.push_back(validate_run(o, o.runs[k], o.scenes.size() == 1 ? o.scenes[0] : o.scenes[k], data_dir, prefix));
+    const std::string name = stems_repeat ? detail::concat(k + 1, "_", stems[k]) : stems[k];
+    const std::string prefix = o.runs.size() == 1 ? "" : name + "_";
+    results.push_back(
+        validate_run(o, o.runs[k], o.scenes.size() == 1 ? o.scenes[0] : o.scenes[k], data_dir, name, prefix));
     pass = pass && results.back().pass;
   }
   if (results.size() > 1) compare_runs(o, results);
