@@ -5,7 +5,8 @@
 # dam_break_runs.csv, dam_break_front_runs.png). a/100 (l0_0025: 1.7 M particles, 3,360 steps, a GPU
 # run) is made when named.
 #   scripts/dam-break-resolution.sh [WORK_DIR] [RESOLUTION...]   (defaults: dam-break-resolution, all)
-#   resolutions: l0_025 l0_0167 l0_0125 l0_01 l0_0083 l0_0071 l0_00625 l0_005 l0_0025 (a/10 ... a/100)
+#   resolutions: l0_025 l0_0167 l0_0125 l0_01 l0_0083 l0_0071 l0_00625 l0_005 l0_0025 (a/10 ... a/100);
+#                slab8 slab16 slab32: a/25 with the slab 8, 16 or 32 particles thick instead of 4
 #   environment: FGN (the fgn binary, default build/fgn), FGN_BACKEND (auto)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,7 +23,7 @@ for r in "${resolutions[@]}"; do
   if [ "$r" = l0_01 ]; then scene=scenes/validation/dam_break_2d.json steps=(--steps 840)
   else scene=scenes/validation/dam_break_2d_$r.json steps=()
   fi
-  [ -f "$scene" ] || { echo "no scene for resolution '$r' ($scene)" >&2; exit 2; }
+  [ -f "$scene" ] || { echo "no scene for '$r' ($scene)" >&2; exit 2; }
   if [ ! -f "$work/$r.h5" ]; then  # a finished run is kept: rerunning the script only adds what is missing
     "$fgn" simulate "$scene" "${steps[@]}" --backend "$backend" --out "$work/$r.partial.h5" --overwrite --quiet --timing
     mv "$work/$r.partial.h5" "$work/$r.h5"

@@ -93,6 +93,9 @@ const std::map<std::string, Counts>& expected_counts() {
              {"025", 10}, {"0167", 15}, {"0125", 20}, {"0083", 30}, {"0071", 35}, {"00625", 40}, {"005", 50},
              {"0025", 100}})
       t[detail::concat("validation/dam_break_2d_l0_", file, ".json")] = fluid(n * 4 * 2 * n) + open_tank(5 * n, 4, 4 * n);
+    // The slab study at l0 = a/25: the slab 8, 16 and 32 particles thick instead of 4.
+    for (std::size_t n : {8, 16, 32})
+      t[detail::concat("validation/dam_break_2d_slab", n, ".json")] = fluid(25 * n * 50) + open_tank(125, n, 100);
 
     // Training and test scenes (reference §8): 3 × 2 m tanks are 60 × 40 cells, 2 × 2 m tanks 40 × 40,
     // walls to z = 2.05 m (41 levels). The tank counts equal the reference's (22688 wall / 25792 dummy

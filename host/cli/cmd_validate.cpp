@@ -65,7 +65,8 @@ bool is_table2(const ValidationCurve& c) { return is_front(c) && c.name.find("Ta
 // One run against the experiments: its CSV files and plots (names prefixed with `prefix`) and its
 // table; `name` tells it apart from the other runs.
 struct RunResult {
-  std::string label;       // the run's file stem and resolution, for tables
+  std::string name;        // the run's file stem (with its place in the list where stems repeat)
+  std::string label;       // the name and the resolution, for tables
   std::string resolution;  // "a/25"
   double l0 = 0;
   DamBreakCurves sim;
@@ -86,6 +87,7 @@ RunResult validate_run(const ValidateOptions& o, const std::string& run_path, co
   r.sim = dimensionless(s, geo);
   r.l0 = geo.l0;
   r.resolution = detail::concat("a/", std::lround(geo.a / geo.l0));
+  r.name = name;
   r.label = detail::concat(name, " (l0 = ", r.resolution, ")");
   r.speed = front_speed(s, geo, speed_from_T, o.front_limit);
 
@@ -176,7 +178,7 @@ void compare_runs(const ValidateOptions& o, const std::vector<RunResult>& result
     const bool shared = std::count_if(results.begin(), results.end(), [&](const RunResult& q) {
                           return q.resolution == r.resolution;
                         }) > 1;
-    const std::string legend = "MPS, " + r.resolution + (shared ? " (" + r.label + ")" : "");
+    const std::string legend = "MPS, " + r.resolution + (shared ? " (" + r.name + ")" : "");
     front.add_line(legend, r.sim.T, r.sim.Z);
     column.add_line(legend, r.sim.tau, r.sim.H);
     if (!r.sim.T.empty()) T_end = std::max(T_end, r.sim.T.back());
