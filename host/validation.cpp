@@ -69,9 +69,8 @@ double least_squares_slope(const std::vector<double>& x, const std::vector<doubl
   return sxx > 0 ? sxy / sxx : nan;
 }
 
-double front_speed(const DamBreakSeries& s, const DamBreakGeometry& geo, double T_from, double T_to) {
-  const DamBreakCurves c = dimensionless(s, geo);
-  return least_squares_slope(c.T, c.Z, T_from, T_to);
+double front_speed(const DamBreakCurves& sim, double T_from, double T_to) {
+  return least_squares_slope(sim.T, sim.Z, T_from, T_to);
 }
 
 DamBreakCurves dimensionless(const DamBreakSeries& s, const DamBreakGeometry& geo) {
@@ -154,7 +153,7 @@ std::vector<ValidationCurve> compare_dam_break(const DamBreakSeries& s, const Da
       }
     }
     c.rms = c.points_used ? std::sqrt(sum2 / static_cast<double>(c.points_used)) : nan;
-    c.shift = c.rms_shifted = nan;
+    c.front = front;
     if (front && c.points_used > 0) {
       // Z(T − shift), with the column still standing (Z = 1) before the run's first frame.
       auto rms_at = [&](double shift) {

@@ -24,11 +24,10 @@ for r in "${resolutions[@]}"; do
   else scene=scenes/validation/dam_break_2d_$r.json steps=()
   fi
   [ -f "$scene" ] || { echo "no scene for '$r' ($scene)" >&2; exit 2; }
-  if [ ! -f "$work/$r.h5" ]; then  # a finished run is kept: rerunning the script only adds what is missing
-    "$fgn" simulate "$scene" "${steps[@]}" --backend "$backend" --out "$work/$r.partial.h5" --overwrite --quiet --timing
-    mv "$work/$r.partial.h5" "$work/$r.h5"
-    [ -f "$work/$r.partial.xdmf" ] && sed "s/$r.partial.h5/$r.h5/g" "$work/$r.partial.xdmf" > "$work/$r.xdmf" && rm "$work/$r.partial.xdmf"
-    [ -f "$work/$r.partial_steps.csv" ] && mv "$work/$r.partial_steps.csv" "$work/${r}_steps.csv"
+  # A finished run (marked by $r.done) is kept: rerunning the script only makes what is missing.
+  if [ ! -f "$work/$r.done" ]; then
+    "$fgn" simulate "$scene" "${steps[@]}" --backend "$backend" --out "$work/$r.h5" --overwrite --quiet --timing
+    touch "$work/$r.done"
   fi
   runs+=("$work/$r.h5")
   scenes+=("$scene")

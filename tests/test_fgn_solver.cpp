@@ -23,7 +23,6 @@
 namespace fgn {
 namespace {
 
-using test::small_tank_scene;
 using test::temp_path;
 
 TEST(FgnModel, RoundTripsAndRefusesBadFiles) {
@@ -71,7 +70,7 @@ TEST(FgnModel, RoundTripsAndRefusesBadFiles) {
   EXPECT_THROW(nn::load_model(temp_path("fgn_model_truncated.h5")), Error);
   EXPECT_THROW(nn::load_model(temp_path("fgn_model_text.h5")), Error);
   // A model for another resolution, or one that lacks a network, does not run a scene.
-  const Scene scene = parse_scene(small_tank_scene, "small tank scene");
+  const Scene scene = test::small_tank();
   EXPECT_NO_THROW(nn::check_model_for_scene(r, path, scene));
   nn::FgnModel coarse = r;
   coarse.l0 = 0.1f;
@@ -261,7 +260,7 @@ TEST(FgnTraining, FineTuningStartsFromTheGivenNet) {
 // solves the frames' pressure equations far better than the default's, and both models roll out.
 TEST(ShippedModels, AccurateModelSolvesThePressureEquationBetter) {
   const TrainingData data = load_training_data({test::small_tank_labels()});
-  const Scene scene = parse_scene(small_tank_scene, "small tank scene");
+  const Scene scene = test::small_tank();
   Context ctx(Backend::cpu);
   double tol[2] = {0, 0};
   const char* paths[2] = {"models/fgn_default.h5", "models/fgn_accurate.h5"};
@@ -281,7 +280,7 @@ TEST(ShippedModels, AccurateModelSolvesThePressureEquationBetter) {
 
 // Runs the small scene with an FGN model for `steps` steps; returns the fluid positions by id.
 std::vector<Vec3> rollout(Backend backend, const nn::FgnModel& model, int steps, bool fused = false) {
-  const Scene scene = parse_scene(small_tank_scene, "small tank scene");
+  const Scene scene = test::small_tank();
   const HostParticles initial = build_particles(scene);
   Context ctx(backend);
   FgnSolver solver(ctx, scene, initial, model, "test model");
@@ -301,7 +300,7 @@ std::vector<Vec3> rollout(Backend backend, const nn::FgnModel& model, int steps,
 // A solver given other particles (reset_particles) steps exactly as a new solver built on them.
 TEST(FgnSolver, ResetParticlesStepsAsANewSolver) {
   const nn::FgnModel m = test::untrained_model(0.05f, 11);
-  const Scene scene = parse_scene(small_tank_scene, "small tank scene");
+  const Scene scene = test::small_tank();
   const HostParticles initial = build_particles(scene);
   Context ctx(Backend::cpu);
   FgnSolver first(ctx, scene, initial, m, "test model");
@@ -327,7 +326,7 @@ TEST(FgnSolver, ResetParticlesStepsAsANewSolver) {
 
 TEST(FgnSolver, RolloutFallsUnderGravityOnTheCpu) {
   const nn::FgnModel m = test::untrained_model(0.05f, 11);
-  const Scene scene = parse_scene(small_tank_scene, "small tank scene");
+  const Scene scene = test::small_tank();
   const HostParticles initial = build_particles(scene);
   const auto x = rollout(Backend::cpu, m, 30);
   double dz = 0;
@@ -419,7 +418,7 @@ namespace {
 TEST(FgnSolver, GuardSlowsRunawayParticlesInsteadOfStopping) {
   nn::FgnModel m = test::untrained_model(0.05f, 11);
   for (float& s : m.slot(nn::NetRole::collision)->output_std) s = 10.f;
-  Scene scene = parse_scene(small_tank_scene, "small tank scene");
+  Scene scene = test::small_tank();
   scene.solver.max_speed = 2.f;
   const HostParticles initial = build_particles(scene);
   Context ctx(Backend::cpu);
@@ -450,7 +449,7 @@ TEST(FgnSolver, GuardSlowsRunawayParticlesInsteadOfStopping) {
 
 TEST(MpsSolver, GuardClampsATooLargeTimeStep) {
   // dt = 20 ms is far beyond the dam collapse's stability limit; the guard keeps the run going.
-  Scene scene = parse_scene(small_tank_scene, "small tank scene");
+  Scene scene = test::small_tank();
   scene.physics.dt = 0.02f;
   scene.solver.max_speed = 3.f;
   const HostParticles initial = build_particles(scene);

@@ -68,12 +68,14 @@ inline constexpr const char* small_tank_scene = R"({
   "run": {"steps": 40}
 })";
 
+inline Scene small_tank() { return parse_scene(small_tank_scene, "small tank scene"); }
+
 // MPS labels of the small tank, every step for 40 steps: made once per test process, by the first
 // test that asks.
 inline const std::string& small_tank_labels() {
   static const std::string path = [] {
     const std::string p = test_temp_path("small_tank_labels.h5");
-    write_mps_labels(p, parse_scene(small_tank_scene, "small tank scene"), 40);
+    write_mps_labels(p, small_tank(), 40);
     return p;
   }();
   return path;

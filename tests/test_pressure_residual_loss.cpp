@@ -41,7 +41,7 @@ struct PressureFrame {
 const PressureFrame& tank_frame() {
   static const PressureFrame frame = [] {
     PressureFrame fr;
-    fr.scene = parse_scene(test::small_tank_scene, "small tank scene");
+    fr.scene = test::small_tank();
     fr.scene.solver.mps.cg_tolerance = 1e-7;
     const HostParticles init = build_particles(fr.scene);
     Context ctx(Backend::cpu);

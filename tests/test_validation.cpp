@@ -132,7 +132,7 @@ TEST(Validation, TimeShiftAnalysisFindsAKnownLead) {
     steady.front.push_back(geo.a * (1 + 1.4 * t * T_per_t));
     steady.height.push_back(geo.a);
   }
-  EXPECT_NEAR(front_speed(steady, geo, 2.0, 3.3), 1.4, 1e-9);
+  EXPECT_NEAR(front_speed(dimensionless(steady, geo), 2.0, 3.3), 1.4, 1e-9);
   EXPECT_TRUE(std::isnan(least_squares_slope({1.0}, {2.0}, 0.0, 5.0)));  // one point has no slope
 }
 

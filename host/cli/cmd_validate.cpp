@@ -59,8 +59,7 @@ std::string number_or_dash(double v, const char* format = "%.3f") {
   return buf;
 }
 
-bool is_front(const ValidationCurve& c) { return c.x_label.rfind("T", 0) == 0; }
-bool is_table2(const ValidationCurve& c) { return is_front(c) && c.name.find("Table 2") != std::string::npos; }
+bool is_table2(const ValidationCurve& c) { return c.front && c.name.find("Table 2") != std::string::npos; }
 
 // One run against the experiments: its CSV files and plots (names prefixed with `prefix`) and its
 // table; `name` tells it apart from the other runs.
@@ -89,7 +88,7 @@ RunResult validate_run(const ValidateOptions& o, const std::string& run_path, co
   r.resolution = detail::concat("a/", std::lround(geo.a / geo.l0));
   r.name = name;
   r.label = detail::concat(name, " (l0 = ", r.resolution, ")");
-  r.speed = front_speed(s, geo, speed_from_T, o.front_limit);
+  r.speed = front_speed(r.sim, speed_from_T, o.front_limit);
 
   const std::string series_csv = o.out_dir + "/" + prefix + "dam_break_series.csv";
   {
@@ -126,7 +125,7 @@ RunResult validate_run(const ValidateOptions& o, const std::string& run_path, co
   column.add_line("MPS (this run)", r.sim.tau, r.sim.H);
   const Marker markers[] = {Marker::circle, Marker::square, Marker::triangle, Marker::cross};
   int m = 0;
-  for (const auto& c : r.curves) (is_front(c) ? front : column).add_points(c.name, c.x, c.y_data, markers[m++ % 4]);
+  for (const auto& c : r.curves) (c.front ? front : column).add_points(c.name, c.x, c.y_data, markers[m++ % 4]);
   const std::string front_png = o.out_dir + "/" + prefix + "dam_break_front.png";
   const std::string column_png = o.out_dir + "/" + prefix + "dam_break_column.png";
   front.save(front_png, 900, 600);
@@ -188,7 +187,7 @@ void compare_runs(const ValidateOptions& o, const std::vector<RunResult>& result
   if (tau_end > 0) column.set_x_range(0.0, 1.05 * tau_end);
   for (const auto& c : results.front().curves) {  // the experiments, once
     if (c.name.find("Table") == std::string::npos) continue;
-    (is_front(c) ? front : column).add_points(c.name, c.x, c.y_data, is_front(c) ? Marker::circle : Marker::square);
+    (c.front ? front : column).add_points(c.name, c.x, c.y_data, c.front ? Marker::circle : Marker::square);
   }
   const std::string front_png = o.out_dir + "/dam_break_front_runs.png";
   const std::string column_png = o.out_dir + "/dam_break_column_runs.png";
@@ -207,7 +206,7 @@ void compare_runs(const ValidateOptions& o, const std::vector<RunResult>& result
     const ValidationCurve* h = nullptr;
     for (const auto& c : r.curves) {
       if (is_table2(c)) z = &c;
-      if (!is_front(c) && c.name.find("Table 6") != std::string::npos) h = &c;
+      if (!c.front && c.name.find("Table 6") != std::string::npos) h = &c;
     }
     const double nan = std::nan("");
     const double rms = z ? z->rms : nan, shift = z ? z->shift : nan, shifted = z ? z->rms_shifted : nan;

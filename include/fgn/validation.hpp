@@ -5,6 +5,7 @@
 //   Z = x/a against T = t √(2g/a)   (surge front)      H = η/(n²a) against τ = t √(g/a)   (column).
 #pragma once
 
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -49,12 +50,13 @@ struct ValidationCurve {
   double rms = 0.0;            // RMS of y_sim − y_data over the points with x ≤ x_limit
   double x_limit = 0.0;
   std::size_t points_used = 0;
+  bool front = false;          // a surge-front curve (Z against T), else the column height
   // Surge-front curves only (NaN for the column height): the time origin's analysis, not part of the
   // pass/fail metric. The simulated curve delayed by `shift` (in T), Z(T − shift) with Z = 1 before
   // the run starts, with the shift in [−0.3, 0.3] (steps of 0.001) that minimises the RMS over the
   // same points, and that RMS. A positive shift means the simulated front leads.
-  double shift = 0.0;
-  double rms_shifted = 0.0;
+  double shift = std::numeric_limits<double>::quiet_NaN();
+  double rms_shifted = std::numeric_limits<double>::quiet_NaN();
 };
 
 // Least-squares slope of y over x, over the points with x_from ≤ x ≤ x_to and y finite (NaN for
@@ -63,7 +65,7 @@ double least_squares_slope(const std::vector<double>& x, const std::vector<doubl
 
 // The simulated front speed dZ/dT: the least-squares slope of Z(T) over the run's frames with
 // T_from ≤ T ≤ T_to.
-double front_speed(const DamBreakSeries& s, const DamBreakGeometry& geo, double T_from, double T_to);
+double front_speed(const DamBreakCurves& sim, double T_from, double T_to);
 
 // Reads a data CSV (comment lines start with '#', one header line, numeric columns). For files
 // with a leading column naming the column size (Martin & Moyce Fig. 3: a_inch,T,Z), only rows with
