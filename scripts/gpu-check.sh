@@ -89,7 +89,13 @@ if has fgnbench; then
   step bench_fgn 240 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused --steps 100 --warmup 10 \
     --scenes scenes/dam_collapse_4k.json,scenes/dam_collapse_30k.json,scenes/dam_collapse_200k.json,scenes/dam_collapse_1m.json \
     --json "$work/bench_fgn.json"
-  grep -E '^\| dam|^\| scene' "$work/bench.txt" | tail -9 | tee -a "$summary"
+  # The same step with the shipped models' weights and graph radii (models/README.md).
+  for m in models/fgn_default.h5 models/fgn_accurate.h5; do
+    step "bench_fgn_$(basename "$m" .h5)" 120 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused \
+      --model "$m" --steps 100 --warmup 10 --scenes scenes/dam_collapse_30k.json,scenes/dam_collapse_1m.json \
+      --json "$work/bench_$(basename "$m" .h5).json"
+  done
+  grep -E '^\| dam|^\| scene' "$work/bench.txt" | tail -13 | tee -a "$summary"
 fi
 
 if has harness; then
