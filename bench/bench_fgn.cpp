@@ -7,10 +7,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
+#include "atomic_file.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/context.hpp"
 #include "fgn/detail/runtime.hpp"
@@ -37,7 +38,9 @@ fgn::nn::FgnModel untrained_model(float l0, float dt) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int run(int argc, char** argv) {
   std::string backend_name = "auto", json_path, model_path;
   std::string scenes_arg = std::string(FGN_SOURCE_DIR) + "/scenes/dam_collapse_4k.json," + FGN_SOURCE_DIR +
                            "/scenes/dam_collapse_30k.json";
@@ -55,8 +58,8 @@ int main(int argc, char** argv) {
     if (a == "--backend") backend_name = next();
     else if (a == "--scenes") scenes_arg = next();
     else if (a == "--model") model_path = next();
-    else if (a == "--steps") steps = std::stoi(next());
-    else if (a == "--warmup") warmup = std::stoi(next());
+    else if (a == "--steps") steps = fgn::bench::parse_count(a, next(), 1);
+    else if (a == "--warmup") warmup = fgn::bench::parse_count(a, next(), 0);
     else if (a == "--json") json_path = next();
     else if (a == "--fused") with_fused = true;
     else {
@@ -65,12 +68,14 @@ int main(int argc, char** argv) {
     }
   }
   if (!fgn::bench::benchmark_build()) return 2;
+  fgn::bench::check_report_path(json_path);
   const fgn::Backend backend = fgn::resolve_backend(backend_name);
   std::printf("device: %s\n", fgn::device_description(backend).c_str());
   const auto names = fgn::fgn_stage_names();
-  std::ofstream json;
-  if (!json_path.empty()) json.open(json_path);
-  if (json) json << "{\"device\": \"" << fgn::device_description(backend) << "\", \"rows\": [\n";
+  // The JSON report is written whole at the end (a failed run leaves none).
+  const bool want_json = !json_path.empty();
+  std::ostringstream json;
+  if (want_json) json << "{\"device\": \"" << fgn::device_description(backend) << "\", \"rows\": [\n";
   std::printf("\n| scene | fluid / all | backend | ms/step (median) | close pairs | pressure nodes |");
   for (const auto& n : names) std::printf(" %s |", n.c_str());
   std::printf(" GPU MiB |\n|---|---|---|---|---|---|");
@@ -125,7 +130,7 @@ int main(int argc, char** argv) {
     for (double s : stage) std::printf(" %.3f |", s);
     std::printf(" %.0f |\n", mib);
     std::fflush(stdout);
-    if (json) {
+    if (want_json) {
       json << (first_row ? "" : ",\n") << "  {\"scene\": \"" << scene.name << "\", \"fluid\": " << initial.counts().fluid
            << ", \"total\": " << initial.size() << ", \"median_ms\": " << median_ms << ", \"close_pairs\": " << pairs
            << ", \"pressure_nodes\": " << nodes << ", \"gpu_mib\": " << mib << ", \"fused\": " << (fused ? "true" : "false")
@@ -136,6 +141,15 @@ int main(int argc, char** argv) {
     first_row = false;
    }
   }
-  if (json) json << "\n]}\n";
+  if (want_json) {
+    json << "\n]}\n";
+    fgn::write_file_atomically(json_path, json.str());
+  }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return fgn::bench::run_guarded("fgn_bench_fgn", [&] { return run(argc, argv); });
 }

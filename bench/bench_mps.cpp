@@ -9,10 +9,11 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
-#include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
+#include "atomic_file.hpp"
 #include "fgn/backend.hpp"
 #include "fgn/context.hpp"
 #include "fgn/detail/runtime.hpp"
@@ -44,7 +45,9 @@ double median(std::vector<double> v) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int run(int argc, char** argv) {
   std::string backend_name = "auto", json_path;
   std::string scenes_arg = std::string(FGN_SOURCE_DIR) + "/scenes/dam_collapse_4k.json," + FGN_SOURCE_DIR +
                            "/scenes/dam_collapse_30k.json";
@@ -60,8 +63,8 @@ int main(int argc, char** argv) {
     };
     if (a == "--backend") backend_name = next();
     else if (a == "--scenes") scenes_arg = next();
-    else if (a == "--steps") steps = std::stoi(next());
-    else if (a == "--warmup") warmup = std::stoi(next());
+    else if (a == "--steps") steps = fgn::bench::parse_count(a, next(), 1);
+    else if (a == "--warmup") warmup = fgn::bench::parse_count(a, next(), 0);
     else if (a == "--json") json_path = next();
     else {
       std::fprintf(stderr, "usage: %s [--backend auto|cpu|cuda] [--scenes a.json,b.json] [--steps N] [--warmup N] [--json out.json]\n", argv[0]);
@@ -69,6 +72,7 @@ int main(int argc, char** argv) {
     }
   }
   if (!fgn::bench::benchmark_build()) return 2;
+  fgn::bench::check_report_path(json_path);
   const fgn::Backend backend = fgn::resolve_backend(backend_name);
   std::printf("device: %s\n", fgn::device_description(backend).c_str());
   const Setting settings[] = {{"train (rtol 1e-5, <=100 it)", 1e-5, true, 100},
@@ -143,7 +147,7 @@ int main(int argc, char** argv) {
     std::printf(" %.0f |\n", r.memory_mib);
   }
   if (!json_path.empty()) {
-    std::ofstream out(json_path);
+    std::ostringstream out;
     out << "{\"device\": \"" << fgn::device_description(backend) << "\", \"rows\": [\n";
     for (std::size_t i = 0; i < rows.size(); ++i) {
       const Row& r = rows[i];
@@ -157,6 +161,13 @@ int main(int argc, char** argv) {
       out << "}}" << (i + 1 < rows.size() ? "," : "") << "\n";
     }
     out << "]}\n";
+    fgn::write_file_atomically(json_path, out.str());
   }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return fgn::bench::run_guarded("fgn_bench_mps", [&] { return run(argc, argv); });
 }

@@ -5,6 +5,9 @@
 
 #include <cmath>
 #include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -26,6 +29,41 @@ inline bool benchmark_build() {
   if (optimised_build()) return true;
   std::fprintf(stderr, "refusing to benchmark a %s build\n", build_type());
   return false;
+}
+
+// Runs a benchmark program's body. An error (a missing or bad scene or model, a backend that is not
+// there, an option value that is no number) is printed after the program's name and gives exit
+// status 2, as the fgn command's bad input does, instead of an abort.
+template <class Body>
+int run_guarded(const char* program, Body&& body) {
+  try {
+    return body();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "%s: %s\n", program, e.what());
+    return 2;
+  }
+}
+
+// An option's whole-number value, at least `least`; anything else is an error naming the option.
+inline int parse_count(const std::string& option, const std::string& value, int least) {
+  std::size_t used = 0;
+  int v = least - 1;
+  try {
+    v = std::stoi(value, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != value.size() || v < least)
+    throw std::invalid_argument(option + " expects a whole number >= " + std::to_string(least) + ", got '" + value + "'");
+  return v;
+}
+
+// A report path whose folder does not exist is an error before the benchmark runs, not after.
+inline void check_report_path(const std::string& path) {
+  if (path.empty()) return;
+  const std::filesystem::path folder = std::filesystem::path(path).parent_path();
+  if (!folder.empty() && !std::filesystem::is_directory(folder))
+    throw std::invalid_argument("--json " + path + ": the folder " + folder.string() + " does not exist");
 }
 
 // The items of a comma-separated list ("a.json,b.json").

@@ -1,5 +1,5 @@
 // Whole files written through a temporary name renamed into place, so a file is whole or absent
-// (reports, exports). Private to host/.
+// (reports, exports, benchmark JSON). Private to host/ and the bench/ programs.
 #pragma once
 
 #include <filesystem>

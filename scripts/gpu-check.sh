@@ -4,7 +4,8 @@
 # generation. Everything is logged; $OUT (or ./gpu-out) receives summary.txt, logs.tar.gz (all logs
 # and JSON results) and the validation plots. A summary is printed last.
 #   scripts/gpu-check.sh [STAGE...]   stages: test cudatest sanitize bench fgnbench harness stress train validate
-#                                     generate model pressure
+#                                     generate model pressure quick
+#                                     (quick alone builds only the test and benchmark binaries it runs)
 #                                     (default: test sanitize bench fgnbench)
 #   environment: FGN_CUDA_ARCH (default 90)
 set -uo pipefail
@@ -41,7 +42,9 @@ trap finish EXIT
 
 step configure 120 "$work/build.log" cmake -S . -B build-gpu -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_CUDA_ARCHITECTURES="$arch" || { tail -30 "$work/build.log"; exit 1; }
-step build 400 "$work/build.log" cmake --build build-gpu -j"$(nproc)" || { grep -E 'error|FAILED' "$work/build.log" | head -30; exit 1; }
+targets=()
+[ "$stages" = quick ] && targets=(--target fgn_tests fgn_bench_fgn fgn_bench_neighbor_search)
+step build 400 "$work/build.log" cmake --build build-gpu -j"$(nproc)" "${targets[@]}" || { grep -E 'error|FAILED' "$work/build.log" | head -30; exit 1; }
 fgn=build-gpu/fgn
 
 if has test; then
@@ -62,6 +65,21 @@ elif has cudatest; then
   step cuda_checkpoint_kill 200 "$work/tests.log" tests/cli/checkpoint_kill.sh "$PWD/$fgn" \
     "$PWD/build-gpu/tests/fgn_test_trajectory_compare" "$work/checkpoint_kill" cuda
   grep -E '^checkpoint_kill' "$work/tests.log" | tail -3 | tee -a "$summary"
+fi
+
+if has quick; then
+  # The few minutes' check: the CUDA tests of the main test binary, the FGN step (paper architecture
+  # and both shipped models) at 30k and 1M fluid, and the neighbour search.
+  step cuda_tests 150 "$work/tests.log" build-gpu/tests/fgn_tests --gtest_filter='*Cuda*'
+  grep -E '^\[  (PASSED|FAILED)|FAILED  \]' "$work/tests.log" | tail -15 | tee -a "$summary"
+  for m in "" models/fgn_default.h5 models/fgn_accurate.h5; do
+    step "bench_fgn ${m:-untrained}" 60 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused \
+      ${m:+--model "$m"} --steps 30 --warmup 5 --scenes scenes/dam_collapse_30k.json,scenes/dam_collapse_1m.json
+  done
+  grep -E '^\| dam|^\| scene' "$work/bench.txt" | tee -a "$summary"
+  step bench_neighbor 60 "$work/bench.txt" build-gpu/bench/fgn_bench_neighbor_search --benchmark_filter=Cuda \
+    --benchmark_min_time=0.1
+  grep -E '^BM_' "$work/bench.txt" | awk '{print $1, $2, $3}' | tee -a "$summary"
 fi
 
 if has sanitize && command -v compute-sanitizer >/dev/null; then
