@@ -45,8 +45,11 @@ int main(int argc, char** argv) {
 
   try {
     app.parse(argc, argv);
+  } catch (const CLI::RuntimeError& e) {
+    return e.get_exit_code();  // a command's own status: it has printed its error
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    const int rc = app.exit(e);  // prints the help, or what is wrong with the command line
+    return rc == 0 ? 0 : 2;      // an unknown option, a missing file or a bad value is bad input
   } catch (const fgn::Error& e) {
     return fail(comm, "error", e.what(), 2);
   } catch (const fgn::DeviceError& e) {

@@ -7,6 +7,7 @@ set -euo pipefail
 bench_fgn=$1
 bench_mps=$2
 work=$3
+here=$(cd "$(dirname "$0")" && pwd)
 rm -rf "$work" && mkdir -p "$work"
 cd "$work"
 cat > tank.json <<'JSON'
@@ -17,17 +18,8 @@ cat > tank.json <<'JSON'
   "fluid": [{"shape": "box", "min": [0.025, 0.025, 0.025], "max": [0.225, 0.275, 0.275]}]
 }
 JSON
-fail() { echo "bench_errors: $*" >&2; exit 1; }
-expect_error() {  # expect_error PATTERN COMMAND...
-  local pattern=$1
-  shift
-  set +e
-  "$@" > out.txt 2> err.txt
-  local rc=$?
-  set -e
-  [ $rc -eq 2 ] || fail "'$*' exited with $rc, expected 2 ($(cat err.txt))"
-  grep -q -- "$pattern" err.txt || fail "'$*': the message does not name '$pattern': $(cat err.txt)"
-}
+test_name=bench_errors
+source "$here/expect_error.sh"
 for b in "$bench_fgn" "$bench_mps"; do
   expect_error "missing.json" "$b" --backend cpu --scenes missing.json
   expect_error "\-\-steps" "$b" --backend cpu --scenes tank.json --steps ten

@@ -21,7 +21,8 @@ cat > tank.json <<'JSON'
   "output": {"every": 10}
 }
 JSON
-fail() { echo "smoke: $*" >&2; exit 1; }
+test_name=smoke
+source "$src/tests/cli/expect_error.sh"
 
 "$fgn" scene info tank.json > info.txt
 grep -q fluid info.txt || fail "scene info printed no counts"
@@ -101,16 +102,9 @@ grep -q "single_particle" stress/stress.md && [ -s stress/stress.json ] || fail 
 grep -q "| small_tank_single_particle | FGN | 2 | 5 |" stress/stress.md || fail "stress: a lone particle did not run its 5 steps"
 
 # Bad input: exit status 2 and the file and key named.
-expect_error() {  # expect_error PATTERN COMMAND...
-  local pattern=$1
-  shift
-  set +e
-  "$@" > out.txt 2> err.txt
-  local rc=$?
-  set -e
-  [ $rc -eq 2 ] || fail "'$*' exited with $rc, expected 2 ($(cat err.txt))"
-  grep -q -- "$pattern" err.txt || fail "'$*': the message does not name '$pattern': $(cat err.txt)"
-}
+expect_error "missing.json" "$fgn" simulate missing.json --backend cpu -o bad.h5
+expect_error "nosuch" "$fgn" simulate tank.json --nosuch --backend cpu -o bad.h5
+expect_error "backend" "$fgn" simulate tank.json --backend gpu -o bad.h5
 sed 's/"l0": 0.05/"l0": -0.05/' tank.json > bad_l0.json
 expect_error "physics.l0" "$fgn" simulate bad_l0.json --backend cpu -o bad.h5
 sed 's/"steps": 30/"stepz": 30/' tank.json > bad_key.json
