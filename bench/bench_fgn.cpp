@@ -36,10 +36,6 @@ fgn::nn::FgnModel untrained_model(float l0, float dt) {
   return m;
 }
 
-}  // namespace
-
-namespace {
-
 int run(int argc, char** argv) {
   std::string backend_name = "auto", json_path, model_path;
   std::string scenes_arg = std::string(FGN_SOURCE_DIR) + "/scenes/dam_collapse_4k.json," + FGN_SOURCE_DIR +

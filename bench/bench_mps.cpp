@@ -43,10 +43,6 @@ double median(std::vector<double> v) {
   return v.empty() ? 0.0 : v[v.size() / 2];
 }
 
-}  // namespace
-
-namespace {
-
 int run(int argc, char** argv) {
   std::string backend_name = "auto", json_path;
   std::string scenes_arg = std::string(FGN_SOURCE_DIR) + "/scenes/dam_collapse_4k.json," + FGN_SOURCE_DIR +
