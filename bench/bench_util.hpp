@@ -53,7 +53,7 @@ inline int parse_count(const std::string& option, const std::string& value, int 
   } catch (const std::exception&) {
     used = 0;
   }
-  if (used == 0 || used != value.size() || v < least)
+  if (used != value.size() || v < least)
     throw std::invalid_argument(option + " expects a whole number >= " + std::to_string(least) + ", got '" + value + "'");
   return v;
 }

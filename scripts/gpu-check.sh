@@ -40,6 +40,21 @@ finish() {
 }
 trap finish EXIT
 
+# The CUDA tests of the main test binary.
+cuda_unit_tests() {  # cuda_unit_tests TIMEOUT_S
+  step cuda_tests "$1" "$work/tests.log" build-gpu/tests/fgn_tests --gtest_filter='*Cuda*'
+  grep -E '^\[  (PASSED|FAILED)|FAILED  \]' "$work/tests.log" | tail -15 | tee -a "$summary"
+}
+# The FGN step with the shipped models' weights and graph radii (models/README.md), 30k and 1M fluid.
+bench_fgn_models() {  # bench_fgn_models STEPS WARMUP TIMEOUT_S
+  local m
+  for m in models/fgn_default.h5 models/fgn_accurate.h5; do
+    step "bench_fgn_$(basename "$m" .h5)" "$3" "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused \
+      --model "$m" --steps "$1" --warmup "$2" --scenes scenes/dam_collapse_30k.json,scenes/dam_collapse_1m.json \
+      --json "$work/bench_$(basename "$m" .h5).json"
+  done
+}
+
 step configure 120 "$work/build.log" cmake -S . -B build-gpu -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_CUDA_ARCHITECTURES="$arch" || { tail -30 "$work/build.log"; exit 1; }
 targets=()
@@ -52,8 +67,7 @@ if has test; then
   step ctest 400 "$work/tests.log" env OMP_NUM_THREADS=2 ctest --test-dir build-gpu --output-on-failure -j8
   grep -E 'tests passed|tests failed|\(Failed\)|\(SEGFAULT\)|\(Timeout\)' "$work/tests.log" | tail -15 | tee -a "$summary"
 elif has cudatest; then
-  step cuda_tests 300 "$work/tests.log" build-gpu/tests/fgn_tests --gtest_filter='*Cuda*'
-  grep -E '^\[  (PASSED|FAILED)|FAILED  \]' "$work/tests.log" | tail -15 | tee -a "$summary"
+  cuda_unit_tests 300
   # The distributed solvers' CUDA tests: one process, and two ranks sharing the card where MPI is installed.
   step cuda_mpi_tests_1 200 "$work/tests.log" build-gpu/tests/fgn_mpi_tests --gtest_filter='*Cuda*'
   if command -v mpirun >/dev/null; then
@@ -70,12 +84,10 @@ fi
 if has quick; then
   # The few minutes' check: the CUDA tests of the main test binary, the FGN step (paper architecture
   # and both shipped models) at 30k and 1M fluid, and the neighbour search.
-  step cuda_tests 150 "$work/tests.log" build-gpu/tests/fgn_tests --gtest_filter='*Cuda*'
-  grep -E '^\[  (PASSED|FAILED)|FAILED  \]' "$work/tests.log" | tail -15 | tee -a "$summary"
-  for m in "" models/fgn_default.h5 models/fgn_accurate.h5; do
-    step "bench_fgn ${m:-untrained}" 60 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused \
-      ${m:+--model "$m"} --steps 30 --warmup 5 --scenes scenes/dam_collapse_30k.json,scenes/dam_collapse_1m.json
-  done
+  cuda_unit_tests 150
+  step bench_fgn 60 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused --steps 30 --warmup 5 \
+    --scenes scenes/dam_collapse_30k.json,scenes/dam_collapse_1m.json
+  bench_fgn_models 30 5 60
   grep -E '^\| dam|^\| scene' "$work/bench.txt" | tee -a "$summary"
   step bench_neighbor 60 "$work/bench.txt" build-gpu/bench/fgn_bench_neighbor_search --benchmark_filter=Cuda \
     --benchmark_min_time=0.1
@@ -107,12 +119,7 @@ if has fgnbench; then
   step bench_fgn 240 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused --steps 100 --warmup 10 \
     --scenes scenes/dam_collapse_4k.json,scenes/dam_collapse_30k.json,scenes/dam_collapse_200k.json,scenes/dam_collapse_1m.json \
     --json "$work/bench_fgn.json"
-  # The same step with the shipped models' weights and graph radii (models/README.md).
-  for m in models/fgn_default.h5 models/fgn_accurate.h5; do
-    step "bench_fgn_$(basename "$m" .h5)" 120 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused \
-      --model "$m" --steps 100 --warmup 10 --scenes scenes/dam_collapse_30k.json,scenes/dam_collapse_1m.json \
-      --json "$work/bench_$(basename "$m" .h5).json"
-  done
+  bench_fgn_models 100 10 120
   grep -E '^\| dam|^\| scene' "$work/bench.txt" | tail -13 | tee -a "$summary"
 fi
 
