@@ -5,6 +5,7 @@
 FGN_DEFINE_CUDA_FOR_EACH(fgn::detail::features::AdvectionFeaturesOp)
 FGN_DEFINE_CUDA_FOR_EACH(fgn::detail::features::CollisionFeaturesOp)
 FGN_DEFINE_CUDA_FOR_EACH(fgn::detail::features::PressureFeaturesOp)
+FGN_DEFINE_CUDA_FOR_EACH(fgn::detail::features::WeightSumOp)
 FGN_DEFINE_CUDA_FOR_EACH(fgn::detail::features::Vec3TargetOp)
 FGN_DEFINE_CUDA_FOR_EACH(fgn::detail::features::ScalarTargetOp)
 FGN_DEFINE_CUDA_FOR_EACH(fgn::detail::features::HasEdgesOp)

@@ -119,12 +119,11 @@ __global__ void __launch_bounds__(kThreads) layer_kernel(LayerArgs a) {
       m0 = fmaf(w, hj[lane], m0);
       m1 = fmaf(w, hj[lane + kWarp], m1);
     }
-    const float inv = ws != 0.f ? 1.f / ws : 0.f;
     const float* hi = a.h + static_cast<std::size_t>(i) * L;
     x[lane] = hi[lane];
     x[lane + kWarp] = hi[lane + kWarp];
-    x[L + lane] = m0 * inv;
-    x[L + lane + kWarp] = m1 * inv;
+    x[L + lane] = ws != 0.f ? m0 / ws : 0.f;  // divided, as the layer-by-layer forward does
+    x[L + lane + kWarp] = ws != 0.f ? m1 / ws : 0.f;
     __syncwarp();
     // Update Φ([h_i, M_i]) (eq. 8), plus the residual.
     hidden_layer(a.upd, su, x, hid, lane);

@@ -23,6 +23,7 @@
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::AdvectionFeaturesOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::CollisionFeaturesOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::PressureFeaturesOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::WeightSumOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::fgn_step::AdvectOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::fgn_step::CollideOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::fgn_step::ScatterPressureOp)
@@ -84,6 +85,7 @@ struct FgnSolver::Impl {
   NeighborList list_n;
   Buffer<Vec3> accel, dv;
   Buffer<float> divergence;
+  Buffer<float> weight_sum;  // per graph-2 node, for a pressure net that reads it
   Buffer<std::uint8_t> carry;
   FluidBookkeeping book;
   MovingBoundary moving;
@@ -119,6 +121,7 @@ struct FgnSolver::Impl {
         accel(context.space()),
         dv(context.space()),
         divergence(context.space()),
+        weight_sum(context.space()),
         carry(context.space()),
         book(context, ps),
         moving(share ? MovingBoundary(context) : MovingBoundary(context, s, ps)),
@@ -219,10 +222,17 @@ struct FgnSolver::Impl {
     ps.pressure.fill_zero(ctx.stream());
     if (graph2.num_nodes > 0) {
       prs.features.resize(graph2.num_nodes, prs.model.inputs.size());
+      const bool reads_weight_sum = nn::reads_weight_sum(prs.model);
+      if (reads_weight_sum) {
+        weight_sum.resize(graph2.num_nodes);
+        detail::parallel_for(ctx, graph2.num_nodes,
+                             ft::WeightSumOp{graph2.offsets.data(), graph2.weight.data(), weight_sum.data()});
+      }
       detail::parallel_for(ctx, graph2.num_nodes,
                            ft::PressureFeaturesOp{graph2.node_particle.data(), v + nd, ps.number_density.data() + nd,
                                                   ps.kind.data() + nd, nn::reads_divergence(prs.model) ? divergence.data() : nullptr,
-                                                  1.f / c.n0, model_dt, prs.in, prs.features.data()});
+                                                  1.f / c.n0, model_dt, prs.in, prs.features.data(),
+                                                  reads_weight_sum ? weight_sum.data() : nullptr});
       prs.run(ctx, graph2, graph2.num_nodes);
       detail::parallel_for(ctx, graph2.num_nodes,
                            detail::fgn_step::ScatterPressureOp{prs.out.data(), graph2.node_particle.data(), prs.outs,

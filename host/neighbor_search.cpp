@@ -95,6 +95,11 @@ std::vector<std::vector<std::uint32_t>> NeighborList::rows_to_host() const {
   return rows;
 }
 
+void NeighborList::set_single_pass(bool on) {
+  FGN_EXPECTS(!pending_, "NeighborList::set_single_pass: a search is pending; resolve() it first");
+  single_pass_ = on;
+}
+
 // On the GPU: in one pass, or by count → scan → fill (a refill after growing needs only the fill,
 // the counts and offsets being those of the first attempt).
 void NeighborList::enqueue_cuda_build([[maybe_unused]] Context& ctx, [[maybe_unused]] bool refill) {

@@ -1,6 +1,7 @@
 // Model files (docs/model_format.md).
 #include "fgn/nn/model.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -87,20 +88,25 @@ std::vector<std::string> input_names(NetRole r) {
   switch (r) {
     case NetRole::advection: return {"vx", "vy", "vz", "fluid", "gx", "gy", "gz", "log10_nu"};
     case NetRole::collision: return {"dx", "dy", "dz", "dvx", "dvy", "dvz"};
-    case NetRole::pressure: return {"vx", "vy", "vz", "eta", "fluid", "div_dt"};
+    case NetRole::pressure: return pressure_input_names(6);
   }
   return {};
 }
 
-bool accepts_inputs(NetRole r, const std::vector<std::string>& inputs) {
-  if (inputs == input_names(r)) return true;
-  const std::vector<std::string> without_divergence = {"vx", "vy", "vz", "eta", "fluid"};
-  return r == NetRole::pressure && inputs == without_divergence;
+std::vector<std::string> pressure_input_names(int count) {
+  const std::vector<std::string> all = {"vx", "vy", "vz", "eta", "fluid", "div_dt", "w_sum"};
+  FGN_EXPECTS(count >= 5 && count <= static_cast<int>(all.size()), "a pressure net reads 5, 6 or 7 features, not ",
+              count);
+  return {all.begin(), all.begin() + count};
 }
 
-bool reads_divergence(const NetModel& net) {
-  return net.role == NetRole::pressure && !net.inputs.empty() && net.inputs.back() == "div_dt";
+bool accepts_inputs(NetRole r, const std::vector<std::string>& inputs) {
+  if (inputs == input_names(r)) return true;
+  return r == NetRole::pressure && (inputs == pressure_input_names(5) || inputs == pressure_input_names(7));
 }
+
+bool reads_divergence(const NetModel& net) { return net.role == NetRole::pressure && net.inputs.size() >= 6; }
+bool reads_weight_sum(const NetModel& net) { return net.role == NetRole::pressure && net.inputs.size() >= 7; }
 
 std::vector<std::string> output_names(NetRole r) {
   switch (r) {
@@ -149,9 +155,9 @@ NetModel new_net(NetRole role, const NetworkConfig& config, float cutoff_l0, std
   m.role = role;
   m.config = config;
   m.cutoff_l0 = cutoff_l0;
-  m.inputs = input_names(role);
-  // A pressure net configured with one input fewer: the five features without div_dt.
-  if (role == NetRole::pressure && config.inputs + 1 == static_cast<int>(m.inputs.size())) m.inputs.pop_back();
+  // A pressure net reads the first 5, 6 or 7 of its features (pressure_input_names).
+  m.inputs = role == NetRole::pressure && config.inputs >= 5 && config.inputs <= 7 ? pressure_input_names(config.inputs)
+                                                                                  : input_names(role);
   m.outputs = output_names(role);
   FGN_EXPECTS(static_cast<int>(m.inputs.size()) == config.inputs && static_cast<int>(m.outputs.size()) == config.outputs,
               to_string(role), " network: the configuration has ", config.inputs, " inputs and ", config.outputs,
@@ -162,6 +168,32 @@ NetModel new_net(NetRole role, const NetworkConfig& config, float cutoff_l0, std
   m.output_std.assign(m.outputs.size(), 1.f);
   m.parameters = initial_parameters(config, seed);
   return m;
+}
+
+NetModel with_weight_sum(const NetModel& net) {
+  FGN_EXPECTS(net.role == NetRole::pressure && net.inputs == pressure_input_names(6),
+              "only a pressure net of the six features (div_dt last) takes w_sum as a seventh, this one reads ",
+              nlohmann::json(net.inputs).dump());
+  NetModel wide = net;
+  wide.config.inputs = 7;
+  wide.inputs = pressure_input_names(7);
+  wide.input_mean.push_back(0.f);
+  wide.input_std.push_back(1.f);
+  const NetworkLayout from = make_layout(net.config), to = make_layout(wide.config);
+  FGN_EXPECTS(net.parameters.size() == from.parameter_count, "the pressure net has ", net.parameters.size(),
+              " parameters, its configuration ", from.parameter_count);
+  wide.parameters.assign(to.parameter_count, 0.f);
+  // Every slice as it was; the encoder's first weight (rows: outputs, columns: inputs) gains a zero column.
+  for (std::size_t s = 0; s < from.slices.size(); ++s) {
+    const NetworkLayout::Slice &a = from.slices[s], &b = to.slices[s];
+    FGN_EXPECTS(a.name == b.name && a.rows == b.rows, "with_weight_sum: layouts differ at ", a.name);
+    const int cols = std::max(a.cols, 1);
+    for (int r = 0; r < a.rows; ++r)
+      for (int c = 0; c < cols; ++c)
+        wide.parameters[b.offset + static_cast<std::size_t>(r) * std::max(b.cols, 1) + c] =
+            net.parameters[a.offset + static_cast<std::size_t>(r) * cols + c];
+  }
+  return wide;
 }
 
 namespace {

@@ -23,6 +23,7 @@
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::AdvectionFeaturesOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::CollisionFeaturesOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::PressureFeaturesOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::WeightSumOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::Vec3TargetOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::ScalarTargetOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::features::HasEdgesOp)
@@ -96,9 +97,10 @@ class SampleBuilder {
   // the residual loss term; a net that reads the divergence takes it from that assembly either way.
   SampleBuilder(Context& ctx, const TrainingData& data, const nn::NetModel& net, bool equation = false)
       : ctx_(ctx), data_(data), role_(net.role), cutoff_(net.cutoff_l0 * data.l0),
-        divergence_(nn::reads_divergence(net)), equation_needed_(divergence_ || equation), x_(ctx.space()),
-        v_(ctx.space()), kind_(ctx.space()), nstar_(ctx.space()), carry_(ctx.space()), field_(ctx.space()),
-        pressure_(ctx.space()), divergence_buf_(ctx.space()), boundary_x_(ctx.space()), graph1_(ctx.space()),
+        divergence_(nn::reads_divergence(net)), weight_sum_(nn::reads_weight_sum(net)),
+        equation_needed_(divergence_ || equation), x_(ctx.space()), v_(ctx.space()), kind_(ctx.space()),
+        nstar_(ctx.space()), carry_(ctx.space()), field_(ctx.space()), pressure_(ctx.space()),
+        divergence_buf_(ctx.space()), weight_sum_buf_(ctx.space()), boundary_x_(ctx.space()), graph1_(ctx.space()),
         equation_(ctx) {}
 
   // The MPS pressure equation of the last pressure sample built (with `equation`, or a divergence net).
@@ -209,13 +211,18 @@ class SampleBuilder {
       }
       gb.build_pressure(ctx_, x_.view(), carry_.view(), cutoff_, s.graph);
       NodeGraph& gr = s.graph;
-      const std::size_t cols = divergence_ ? 6 : 5;
+      const std::size_t cols = divergence_ ? (weight_sum_ ? 7 : 6) : 5;
       s.features.resize(gr.num_nodes, cols);
+      if (weight_sum_) {
+        weight_sum_buf_.resize(gr.num_nodes);
+        detail::parallel_for(ctx_, gr.num_nodes,
+                             ft::WeightSumOp{gr.offsets.data(), gr.weight.data(), weight_sum_buf_.data()});
+      }
       detail::parallel_for(ctx_, gr.num_nodes,
                            ft::PressureFeaturesOp{gr.node_particle.data(), v_.data(), nstar_.data(), kind_.data(),
                                                   divergence_ ? divergence_buf_.data() : nullptr,
                                                   static_cast<float>(1.0 / scene.info.lattice.n0), dt, in,
-                                                  s.features.data()});
+                                                  s.features.data(), weight_sum_ ? weight_sum_buf_.data() : nullptr});
       s.output_rows = gr.num_nodes;
       s.target.resize(gr.num_nodes, 1);
       detail::parallel_for(ctx_, gr.num_nodes,
@@ -258,13 +265,14 @@ class SampleBuilder {
   NetRole role_;
   float cutoff_;
   bool divergence_;       // the pressure net reads dt ⟨∇·u⟩ (nn::reads_divergence)
+  bool weight_sum_;       // and Σ_j W_ij over its graph-2 edges (nn::reads_weight_sum)
   bool equation_needed_;  // pressure samples assemble their equation
   Buffer<Vec3> x_, v_;
   Buffer<ParticleKind> kind_;
   Buffer<float> nstar_;
   Buffer<std::uint8_t> carry_;
   Buffer<Vec3> field_;
-  Buffer<float> pressure_, divergence_buf_;
+  Buffer<float> pressure_, divergence_buf_, weight_sum_buf_;
   Buffer<Vec3> boundary_x_;
   NodeGraph graph1_;
   std::map<std::size_t, std::unique_ptr<GraphBuilder>> builders_;
@@ -432,7 +440,7 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
   if (st.init) {
     FGN_EXPECTS(st.init->role == st.role, "cannot fine-tune the ", nn::to_string(st.role), " net from a ",
                 nn::to_string(st.init->role), " net");
-    net = *st.init;
+    net = st.add_weight_sum ? nn::with_weight_sum(*st.init) : *st.init;
   } else {
     nn::NetworkConfig config = st.config;
     if (config.inputs == 0) config = nn::default_config(st.role);
@@ -459,13 +467,21 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
                 st.checkpoint, ": optimiser state does not match the network");
     resume_m = h5::read_all<float>(dm, 0);
     resume_v = h5::read_all<float>(dv, 0);
-  } else if (!st.init) {
-    // Standardisation from up to stats_frames training frames, evenly spaced.
-    SampleBuilder sb(ctx, data, net);
+  } else if (!st.init || st.add_weight_sum) {
+    // Standardisation from up to stats_frames training frames, evenly spaced; of a widened net only
+    // the new feature's.
+    nn::NetModel standardised = net;
+    SampleBuilder sb(ctx, data, standardised);
     std::vector<std::pair<std::size_t, std::size_t>> stats;
     const std::size_t every = std::max<std::size_t>(1, train_frames.size() / std::max<std::size_t>(1, st.stats_frames));
     for (std::size_t i = 0; i < train_frames.size(); i += every) stats.push_back(train_frames[i]);
-    standardisation(ctx, sb, stats, st.role, net);
+    standardisation(ctx, sb, stats, st.role, standardised);
+    if (st.init) {
+      net.input_mean.back() = standardised.input_mean.back();
+      net.input_std.back() = standardised.input_std.back();
+    } else {
+      net = std::move(standardised);
+    }
   }
 
   Trainer tr(ctx, data, net, st.residual_weight);
@@ -480,7 +496,9 @@ nn::NetModel train_network(Context& ctx, const TrainingData& data, const TrainSe
          << st.lr_step_epochs << " epochs, seed " << st.seed << ", cutoff " << cutoff << " l0";
   if (st.residual_weight > 0)
     record << ", loss MSE + " << st.residual_weight << " |A p - b|^2/|b|^2 (pressure equation)";
-  if (st.init) record << ", fine-tuned from the net of [" << st.init->training << "]";
+  if (st.init)
+    record << ", fine-tuned from the net of [" << st.init->training << "]"
+           << (st.add_weight_sum ? " widened to read w_sum" : "");
   record << ";";
   for (int epoch = start_epoch; epoch <= st.epochs; ++epoch) {
     const auto t0 = std::chrono::steady_clock::now();

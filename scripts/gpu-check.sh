@@ -183,9 +183,9 @@ if has model; then
 fi
 
 if has pressure; then
-  # The accurate model's pressure net (models/README.md: 4 layers, graph radius 3.1 l0, residual
-  # weight 100), trained in one run from scratch on labels over each training scene's whole 2 s (the
-  # GPU's training speed), scored on the paper's protocol (the test scenes over 1000 steps, a frame
+  # The accurate model's pressure net (models/README.md: 4 layers, graph radius 3.1 l0, the weight-sum
+  # feature, residual weight 100), trained in one run from scratch on labels over each training
+  # scene's whole 2 s (the GPU's training speed), scored on the paper's protocol (the test scenes over 1000 steps, a frame
   # every 25), and the FGN step with it. The other two nets are the default model's. $OUT receives
   # the model and its log.
   step generate_long 400 "$work/pressure.log" "$fgn" generate scenes/training/case*.json --split train \
@@ -193,7 +193,7 @@ if has pressure; then
   step generate_test 200 "$work/pressure.log" "$fgn" generate scenes/test/case*.json --split test \
     --steps 1000 --every 25 --backend cuda --out "$work/test_1000.h5" --overwrite --quiet
   step train_pressure "${PRESSURE_TRAIN_S:-900}" "$work/pressure.log" "$fgn" train --net pressure \
-    --data "$work/train_long.h5" --base models/fgn_default.h5 --layers 4 --cutoff 3.1 --residual-weight 100 \
+    --data "$work/train_long.h5" --base models/fgn_default.h5 --layers 4 --cutoff 3.1 --weight-sum --residual-weight 100 \
     --epochs "${PRESSURE_EPOCHS:-12}" --max-frames "${PRESSURE_FRAMES:-1500}" --lr 1e-3 --lr-step 4 --lr-gamma 0.3333 \
     --seed 0 --backend cuda --out "$work/pressure_model.h5" --overwrite --log "$work/pressure_training.csv" --quiet
   cp "$work/pressure_model.h5" "$work/pressure_training.csv" "$out/" 2>/dev/null

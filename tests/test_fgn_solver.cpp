@@ -99,6 +99,19 @@ TEST(FgnModel, PressureNetsWithAndWithoutTheDivergenceFeature) {
   nn::NetworkConfig four = five;
   --four.inputs;
   EXPECT_THROW(nn::new_net(nn::NetRole::pressure, four, 1.705f, 1), Error);
+  // Seven: w_sum after div_dt.
+  nn::NetworkConfig seven = nn::default_config(nn::NetRole::pressure);
+  ++seven.inputs;
+  const nn::NetModel weighted = nn::new_net(nn::NetRole::pressure, seven, 3.1f, 1);
+  ASSERT_EQ(weighted.inputs.size(), 7u);
+  EXPECT_EQ(weighted.inputs.back(), "w_sum");
+  EXPECT_TRUE(nn::reads_divergence(weighted));
+  EXPECT_TRUE(nn::reads_weight_sum(weighted));
+  EXPECT_FALSE(nn::reads_weight_sum(full));
+  EXPECT_TRUE(nn::accepts_inputs(nn::NetRole::pressure, weighted.inputs));
+  EXPECT_FALSE(nn::accepts_inputs(nn::NetRole::pressure, {"vx", "vy", "vz", "eta", "fluid", "w_sum"}));
+  ++seven.inputs;
+  EXPECT_THROW(nn::new_net(nn::NetRole::pressure, seven, 1.705f, 1), Error);
 
   nn::FgnModel m = test::untrained_model(0.05f, 3);
   m.pressure = paper;
@@ -141,6 +154,29 @@ TEST(FgnFeatures, PressureFeaturesReadTheNodesParticles) {
   for (std::uint32_t k = 0; k < 2; ++k)
     detail::features::PressureFeaturesOp{node_particle, v, n, kind, nullptr, 0.1f, 0.002f, s, out}(k);
   for (int c = 0; c < 10; ++c) EXPECT_FLOAT_EQ(out[c], (want[(c / 5) * 6 + c % 5] - 0.5f * (c % 5)) * 0.5f) << c;
+  // The seventh column: the node's weight sum (indexed by node, not particle).
+  const float wsum[2] = {7, 9};
+  s.mean[6] = 3;
+  s.std[6] = 2;
+  s.inv_std[6] = 0.5f;
+  float out7[14];
+  for (std::uint32_t k = 0; k < 2; ++k)
+    detail::features::PressureFeaturesOp{node_particle, v, n, kind, div, 0.1f, 0.002f, s, out7, wsum}(k);
+  for (int c = 0; c < 14; ++c) {
+    const float w = c % 7 == 6 ? wsum[c / 7] : want[(c / 7) * 6 + c % 7];
+    EXPECT_FLOAT_EQ(out7[c], (w - 0.5f * (c % 7)) * 0.5f) << c;
+  }
+}
+
+// The weight sum of each node is the sum of its in-edges' kernel weights; 0 without in-edges.
+TEST(FgnFeatures, WeightSumAddsTheInEdgesWeights) {
+  const std::uint32_t offsets[4] = {0, 2, 2, 5};
+  const float weight[5] = {0.5f, 1.25f, 2, 3, 0.125f};
+  float out[3] = {-1, -1, -1};
+  for (std::uint32_t k = 0; k < 3; ++k) detail::features::WeightSumOp{offsets, weight, out}(k);
+  EXPECT_FLOAT_EQ(out[0], 1.75f);
+  EXPECT_FLOAT_EQ(out[1], 0.f);
+  EXPECT_FLOAT_EQ(out[2], 5.125f);
 }
 
 // The predicted pressure, de-standardised, scaled by dt_m/dt and clamped at 0, lands on its particle.
@@ -219,17 +255,59 @@ TEST(FgnTraining, LowersTheLossAndResumesFromACheckpoint) {
   }
 }
 
-TEST(FgnTraining, FineTuningStartsFromTheGivenNet) {
-  const TrainingData data = load_training_data({test::small_tank_labels()});
-  Context ctx(Backend::cpu);
+// Pressure-net training on the small scene's labels: the default architecture at 2.5 l0, the last
+// 20 % of the frames held out.
+TrainSettings small_pressure_settings(int epochs, std::uint64_t seed) {
   TrainSettings st;
   st.role = nn::NetRole::pressure;
   st.config = nn::default_config(st.role);
   st.cutoff_l0 = 2.5f;
-  st.epochs = 3;
-  st.learning_rate = 3e-3;
+  st.epochs = epochs;
   st.holdout = 0.2;
-  st.seed = 5;
+  st.seed = seed;
+  return st;
+}
+
+// A six-feature pressure net widened to read w_sum predicts what it did (the new encoder column is
+// zero) whatever the new feature's standardisation; fine-tuning it standardises that feature on the
+// data and keeps the others'.
+TEST(FgnTraining, WidenedPressureNetStartsFromTheNarrowNet) {
+  const TrainingData data = load_training_data({test::small_tank_labels()});
+  Context ctx(Backend::cpu);
+  const TrainSettings st = small_pressure_settings(1, 3);
+  const nn::NetModel six = train_network(ctx, data, st, nullptr);
+  nn::NetModel wide = nn::with_weight_sum(six);
+  ASSERT_EQ(wide.inputs, nn::pressure_input_names(7));
+  ASSERT_EQ(wide.parameters.size(), nn::make_layout(wide.config).parameter_count);
+  wide.input_mean.back() = 40.f;
+  wide.input_std.back() = 3.f;
+  const auto a = evaluate_network(ctx, data, six, data.l0, 0.0, 1.0, 6);
+  const auto b = evaluate_network(ctx, data, wide, data.l0, 0.0, 1.0, 6);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t f = 0; f < a.size(); ++f) EXPECT_NEAR(b[f].loss, a[f].loss, 1e-5 * (1 + a[f].loss)) << f;
+  EXPECT_THROW(nn::with_weight_sum(wide), Error);  // seven features already
+
+  TrainSettings ft = st;
+  ft.init = &six;
+  ft.add_weight_sum = true;
+  ft.learning_rate = 1e-4;
+  const nn::NetModel tuned = train_network(ctx, data, ft, nullptr);
+  ASSERT_EQ(tuned.inputs.size(), 7u);
+  EXPECT_TRUE(nn::reads_weight_sum(tuned));
+  for (std::size_t c = 0; c < 6; ++c) {
+    EXPECT_EQ(tuned.input_mean[c], six.input_mean[c]) << c;
+    EXPECT_EQ(tuned.input_std[c], six.input_std[c]) << c;
+  }
+  EXPECT_GT(tuned.input_mean.back(), 1.f);  // a sum of kernel weights at 2.5 l0 on the data
+  EXPECT_NE(tuned.input_std.back(), 1.f);
+  EXPECT_NE(tuned.training.find("widened to read w_sum"), std::string::npos) << tuned.training;
+}
+
+TEST(FgnTraining, FineTuningStartsFromTheGivenNet) {
+  const TrainingData data = load_training_data({test::small_tank_labels()});
+  Context ctx(Backend::cpu);
+  TrainSettings st = small_pressure_settings(3, 5);
+  st.learning_rate = 3e-3;
   std::vector<EpochReport> first;
   const nn::NetModel trained = train_network(ctx, data, st, [&](const EpochReport& r) { first.push_back(r); });
   // Fine-tuning: the settings' architecture and cutoff give way to the net's, whose standardisation is
@@ -388,13 +466,14 @@ TEST(FgnSolverCuda, MessageFunctionsAgreeWithCpu) {
 TEST(FgnSolverCuda, StepsAgreeWithCpu) {
   FGN_REQUIRE_CUDA();
   nn::FgnModel m = test::untrained_model(0.05f, 11);
-  for (int steps : {1, 10, -10}) {
-    if (steps < 0) {  // a pressure net of the five features without dt·div u
-      nn::NetworkConfig five = nn::default_config(nn::NetRole::pressure);
-      --five.inputs;
-      m.pressure = nn::new_net(nn::NetRole::pressure, five, nn::default_cutoff(nn::NetRole::pressure), 11);
+  for (int steps : {1, 10, -10, 20}) {
+    if (steps < 0 || steps == 20) {  // a pressure net of the five features without dt·div u, then of seven
+      nn::NetworkConfig config = nn::default_config(nn::NetRole::pressure);
+      config.inputs += steps < 0 ? -1 : 1;
+      m.pressure = nn::new_net(nn::NetRole::pressure, config, nn::default_cutoff(nn::NetRole::pressure), 11);
       for (float& sd : m.pressure->output_std) sd = 1e-3f;
-      steps = -steps;
+      if (steps == 20) m.pressure->input_std.back() = 10.f;  // w_sum is of order 10 on this lattice
+      steps = steps < 0 ? -steps : 10;
     }
     const auto a = rollout(Backend::cpu, m, steps);
     for (bool fused : {false, true}) {

@@ -365,6 +365,7 @@ TEST(NeighborSearchCuda, AsyncSearchGrowsAndRefills) {
     NeighborList list(ctx.space());
     list.set_single_pass(one);
     find_neighbors_async(ctx, {d.view(), 0}, 0.08f, {&grid}, list);
+    EXPECT_THROW(list.set_single_pass(!one), Error);  // the refill needs the pending build's scratch
     EXPECT_FALSE(resolve(ctx, list));  // an empty list cannot hold the entries: grown and filled again
     const Rows first = list.rows_to_host();
     find_neighbors_async(ctx, {d.view(), 0}, 0.08f, {&grid}, list);

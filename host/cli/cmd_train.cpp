@@ -29,7 +29,8 @@ struct TrainCommand {
   double lr = 1e-3, lr_gamma = 1.0 / 3.0, holdout = 0.1, cutoff = -1, residual_weight = 0;
   std::size_t max_frames = 0;
   std::uint64_t seed = 0;
-  bool resume = false, overwrite = false, quiet = false, no_divergence = false, message_given = false;
+  bool resume = false, overwrite = false, quiet = false, no_divergence = false, weight_sum = false,
+       message_given = false;
 };
 
 // A model read with --base or --init must have been trained at the data's l0 (and, to start from,
@@ -49,8 +50,13 @@ int run_train(const TrainCommand& c) {
   FGN_EXPECTS(c.residual_weight == 0 || (roles.size() == 1 && roles[0] == nn::NetRole::pressure),
               "--residual-weight (the pressure-equation term of the loss) applies to the pressure net only: give --net "
               "pressure (got --net ", c.net, ")");
-  FGN_EXPECTS(!c.no_divergence || std::find(roles.begin(), roles.end(), nn::NetRole::pressure) != roles.end(),
-              "--no-divergence applies to the pressure net only (got --net ", c.net, ")");
+  const bool trains_pressure = std::find(roles.begin(), roles.end(), nn::NetRole::pressure) != roles.end();
+  FGN_EXPECTS(!c.no_divergence || trains_pressure, "--no-divergence applies to the pressure net only (got --net ",
+              c.net, ")");
+  FGN_EXPECTS(!c.weight_sum || trains_pressure, "--weight-sum applies to the pressure net only (got --net ", c.net,
+              ")");
+  FGN_EXPECTS(!(c.weight_sum && c.no_divergence),
+              "--weight-sum adds a seventh feature after div_dt: it cannot go with --no-divergence");
   if (!c.overwrite) {
     std::ifstream exists(c.out);
     FGN_EXPECTS(!exists.good(), c.out, " exists (use --overwrite to replace it)");
@@ -91,7 +97,8 @@ int run_train(const TrainCommand& c) {
     if (c.layers >= 0) st.config.layers = c.layers;
     if (c.latent > 0) st.config.latent = c.latent;
     if (st.config.kind == nn::NetworkConfig::Kind::node) nn::message_from_string(c.message, st.config.message);
-    if (c.no_divergence && role == nn::NetRole::pressure) --st.config.inputs;  // the last feature, div_dt
+    if (role == nn::NetRole::pressure && (c.no_divergence || c.weight_sum))  // nn::pressure_input_names
+      st.config.inputs = c.no_divergence ? 5 : 7;
     st.cutoff_l0 = c.cutoff > 0 ? static_cast<float>(c.cutoff) : nn::default_cutoff(role);
     st.epochs = c.epochs;
     st.learning_rate = c.lr;
@@ -102,6 +109,8 @@ int run_train(const TrainCommand& c) {
     st.seed = c.seed;
     st.residual_weight = c.residual_weight;
     if (!c.init.empty()) st.init = &init.net(role);
+    // --weight-sum with --init: a six-feature pressure net is widened; one that reads w_sum already stays.
+    st.add_weight_sum = st.init && c.weight_sum && role == nn::NetRole::pressure && !nn::reads_weight_sum(*st.init);
     st.checkpoint = c.checkpoint.empty() ? c.out + "." + nn::to_string(role) + ".ckpt" : c.checkpoint;
     st.resume = c.resume;
     const char* name = nn::to_string(role);
@@ -174,6 +183,10 @@ void add_train_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--no-divergence", c->no_divergence,
                 "Pressure net: the paper's five features (velocity, number density, fluid flag) without dt·div u");
+  cmd->add_flag("--weight-sum", c->weight_sum,
+                "Pressure net: a seventh feature, the node's kernel-weight sum over its graph edges (small next to the "
+                "free surface and the dummy layers); with --init, a six-feature net is widened to read it, starting "
+                "from what it predicts");
   cmd->add_option("--backend", c->backend, "auto, cpu or cuda")->check(CLI::IsMember({"auto", "cpu", "cuda"}))->capture_default_str();
   cmd->add_option("--checkpoint", c->checkpoint, "Checkpoint file (default: <out>.<net>.ckpt)");
   cmd->add_flag("--resume", c->resume, "Continue from the checkpoint");

@@ -40,6 +40,9 @@ struct TrainSettings {
   // architecture, cutoff and standardisation, with a fresh optimiser state; `config` and
   // `cutoff_l0` are then ignored. Null: a new network, standardised on the data.
   const nn::NetModel* init = nullptr;
+  // With `init` (a six-feature pressure net): widen it to read w_sum too (nn::with_weight_sum), the
+  // new feature standardised on the data.
+  bool add_weight_sum = false;
   std::string checkpoint;         // written after every epoch (empty: none)
   bool resume = false;            // continue from `checkpoint`
   bool quiet = false;

@@ -35,6 +35,11 @@ grep -q fluid info.txt || fail "scene info printed no counts"
   -o tuned.h5 --quiet
 [ -s tuned.h5 ] || fail "fine-tuning wrote no model"
 "$fgn" train --net pressure --init tuned.h5 --data labels.h5 --epochs 1 --lr 1e-4 --backend cpu -o tuned_p.h5 --quiet
+# A pressure net of seven features (w_sum), trained and run.
+"$fgn" train --net pressure --weight-sum --base model.h5 --data labels.h5 --epochs 1 --backend cpu -o weighted.h5 --quiet
+"$fgn" simulate tank.json --solver fgn --model weighted.h5 --steps 5 --backend cpu -o weighted_run.h5 --quiet --guard
+"$fgn" eval nets --model weighted.h5 --data labels.h5 --net pressure --backend cpu | grep -q "| pressure |" ||
+  fail "eval nets scored no seven-feature pressure net"
 "$fgn" simulate tank.json --solver fgn --model model.h5 --backend cpu -o fgn.h5 --quiet --guard
 "$fgn" eval rollout fgn.h5 --reference mps.h5 --scene tank.json --out eval --quiet > rollout.md
 grep -q "Chamfer" rollout.md || fail "eval rollout printed no Chamfer distance"
@@ -115,6 +120,7 @@ head -c 1000 model.h5 > cut.h5
 expect_error "cut.h5" "$fgn" simulate tank.json --solver fgn --model cut.h5 --backend cpu -o bad.h5
 expect_error "model.h5" "$fgn" eval nets --model model.h5 --data model.h5 --backend cpu
 expect_error "pressure net only" "$fgn" train --net all --residual-weight 1 --data labels.h5 --backend cpu -o bad.h5 --quiet
+expect_error "cannot go with --no-divergence" "$fgn" train --net pressure --weight-sum --no-divergence --data labels.h5 --backend cpu -o bad.h5 --quiet
 expect_error "drop --layers" "$fgn" train --net pressure --init model.h5 --layers 3 --data labels.h5 --backend cpu -o bad.h5 --quiet
 expect_error "no advection network" "$fgn" train --net advection --init tuned_p.h5 --data labels.h5 --backend cpu -o bad.h5 --quiet
 expect_error "2 runs and 3 scenes" "$fgn" validate dam-break mps.h5 fgn.h5 --scene tank.json tank.json tank.json --out validate

@@ -69,9 +69,9 @@ struct CollisionFeaturesOp {
   }
 };
 
-// Pressure net, per node: [vx, vy, vz, η = n*/n0, fluid, dt ⟨∇·u⟩], standardised, with dt the model's
-// training time step; the last column only where `divergence` is given (nets of the five features,
-// nn::reads_divergence).
+// Pressure net, per node: [vx, vy, vz, η = n*/n0, fluid, dt ⟨∇·u⟩, Σ_j W_ij], standardised, with dt
+// the model's training time step; the sixth column only where `divergence` is given (nets of the five
+// features, nn::reads_divergence), the seventh only where `weight_sum` is too (nn::reads_weight_sum).
 struct PressureFeaturesOp {
   const std::uint32_t* node_particle;
   const Vec3* velocity;
@@ -80,14 +80,29 @@ struct PressureFeaturesOp {
   const float* divergence;  // s⁻¹, indexed as velocity; null: five features
   float inv_n0, dt;
   Standardizer s;
-  float* out;  // nodes × 6 (× 5 without divergence)
+  float* out;                          // nodes × 5, 6 or 7
+  const float* weight_sum = nullptr;   // per node (WeightSumOp); null: not read
   FGN_HD void operator()(std::uint32_t k) const {
     const std::uint32_t i = node_particle[k];
     const Vec3 v = velocity[i];
-    const float f[6] = {v.x, v.y, v.z, number_density[i] * inv_n0, kind[i] == ParticleKind::fluid ? 1.f : 0.f,
-                        divergence ? dt * divergence[i] : 0.f};
-    const int cols = divergence ? 6 : 5;
+    const float f[7] = {v.x, v.y, v.z, number_density[i] * inv_n0, kind[i] == ParticleKind::fluid ? 1.f : 0.f,
+                        divergence ? dt * divergence[i] : 0.f, weight_sum ? weight_sum[k] : 0.f};
+    const int cols = divergence ? (weight_sum ? 7 : 6) : 5;
     for (int c = 0; c < cols; ++c) out[cols * static_cast<std::size_t>(k) + c] = s.forward(c, f[c]);
+  }
+};
+
+// Per node of a graph: Σ_j W_ij over its in-edges, the weight the kernel-weighted mean (eq. 7)
+// divides out. On graph 2 it is smaller next to the free surface and the dummy layers, whose
+// particles are no nodes: where the pressure equation's rows lose their neighbours to p = 0.
+struct WeightSumOp {
+  const std::uint32_t* offsets;
+  const float* weight;
+  float* out;
+  FGN_HD void operator()(std::uint32_t k) const {
+    float sum = 0.f;
+    for (std::uint32_t e = offsets[k]; e < offsets[k + 1]; ++e) sum += weight[e];
+    out[k] = sum;
   }
 };
 

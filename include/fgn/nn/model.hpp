@@ -32,10 +32,14 @@ std::vector<NetRole> parse_net_roles(const std::string& name);  // one of those,
 //             eta and div_dt are the two halves of the MPS pressure equation's source term (its
 //             density and divergence parts), so the net sees the whole right-hand side it answers.
 //             Pressure nets of the first five features only (models made before div_dt) still load
-//             and run (reads_divergence).
+//             and run (reads_divergence); a seventh, w_sum = Σ_j W_ij over the node's graph-2 edges
+//             (the weight the kernel-weighted mean divides out: small where the free surface and
+//             the dummy layers take neighbours away), is optional (reads_weight_sum).
 std::vector<std::string> input_names(NetRole r);
+// The pressure net's first `count` features (5, 6 = input_names, or 7).
+std::vector<std::string> pressure_input_names(int count);
 // Whether a feature list is one this build computes for the role (input_names, or for the pressure
-// net also the five features without div_dt).
+// net also the five features without div_dt, or the seven with w_sum).
 bool accepts_inputs(NetRole r, const std::vector<std::string>& inputs);
 std::vector<std::string> output_names(NetRole r);
 // Kind of network and default configuration (paper §3.5 sizes; advection and pressure 2 message-
@@ -55,8 +59,13 @@ struct NetModel {
   std::string training;           // how it was trained (command line, data, epochs, losses)
 };
 
-// A pressure net that reads div_dt (its sixth feature).
+// A pressure net that reads div_dt (its sixth feature), and one that reads w_sum (its seventh).
 bool reads_divergence(const NetModel& net);
+bool reads_weight_sum(const NetModel& net);
+// A six-feature pressure net widened to read w_sum too: its encoder's first layer gains a zero
+// column for the new feature (standardised as mean 0, std 1 until the caller sets them), so the
+// wider net predicts what the given one does until training moves that column.
+NetModel with_weight_sum(const NetModel& net);
 
 struct FgnModel {
   float l0 = 0.f;   // particle spacing the model was trained at, m
