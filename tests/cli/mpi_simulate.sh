@@ -10,6 +10,7 @@ fgn=$1
 compare=$2
 mpiexec=$3
 work=$4
+here=$(cd "$(dirname "$0")" && pwd)
 rm -rf "$work" && mkdir -p "$work"
 cd "$work"
 cat > dam.json <<'JSON'
@@ -17,7 +18,9 @@ cat > dam.json <<'JSON'
  "container": {"min": [0.025, 0.025, 0.025], "max": [2.025, 0.225, 0.625]},
  "fluid": [{"min": [0.025, 0.025, 0.025], "max": [0.825, 0.225, 0.425]}], "run": {"steps": 60}, "output": {"every": 20}}
 JSON
-fail() { echo "mpi_simulate: $*" >&2; exit 1; }
+test_name=mpi_simulate
+expected_status=nonzero  # mpirun may report its own status for a rank that exits with 2
+source "$here/expect_error.sh"
 mpirun_n() { local n=$1; shift; timeout 300 "$mpiexec" -n "$n" --oversubscribe "$@"; }
 
 "$fgn" simulate dam.json --backend cpu -o one.h5 --quiet
@@ -88,17 +91,6 @@ for solver in mps fgn; do
     fail "the resumed 2-rank $solver run with moving boundaries differs from the 1-rank run"
 done
 
-expect_error() {  # expect_error PATTERN COMMAND...
-  local pattern=$1
-  shift
-  set +e
-  "$@" > out.txt 2> err.txt
-  local rc=$?
-  set -e
-  [ $rc -ne 0 ] && [ $rc -ne 124 ] || fail "'$*' exited with $rc (124: it hung)"
-  grep -q -- "$pattern" err.txt || fail "'$*': the message does not name '$pattern': $(cat err.txt)"
-}
-# An existing output file: only rank 0 sees it; every rank stops.
 expect_error "two.h5" mpirun_n 2 "$fgn" simulate dam.json --backend cpu -o two.h5 --quiet
 expect_error "dt" mpirun_n 2 "$fgn" simulate dam.json --backend cpu --steps 60 --dt 0.001 --resume part.h5 --quiet
 sed 's/"l0": 0.05/"l0": -1/' dam.json > bad.json
