@@ -1,5 +1,6 @@
 // Neighbour search per step on a cubic lattice at radius 2.1 l0: binning (cell keys, sort, cell
-// starts) and the CSR list (on the GPU in one pass, or in three: count, scan, fill). Each timed
+// starts) and the CSR list (on the GPU in one pass, or in three: count, scan, fill; large query sets
+// always in three, a thread per query: detail::thread_walk_min_queries). Each timed
 // iteration ends with the list complete on the device (find_neighbors synchronises), so wall-clock
 // time is the cost a solver step pays.
 //   fgn_bench_neighbor_search --benchmark_filter=... --benchmark_out=result.json
@@ -110,7 +111,9 @@ void BM_ListCuda(benchmark::State& s) { run(s, Backend::cuda, 2); }
 void BM_ListCudaThreePass(benchmark::State& s) { run(s, Backend::cuda, 2, false); }
 
 // Sizes: 30k (31³), 1M (100³), 10M (215³). The CPU runs stop at 1M by default (10M takes seconds).
-#define FGN_SIZES_GPU ->Arg(30000)->Arg(1000000)->Arg(10000000)
+// 250,047 and 262,144 points straddle detail::thread_walk_min_queries: a warp per query below, a
+// thread per query from it on (in three passes either way there).
+#define FGN_SIZES_GPU ->Arg(30000)->Arg(100000)->Arg(250000)->Arg(262144)->Arg(1000000)->Arg(10000000)
 #define FGN_SIZES_CPU ->Arg(30000)->Arg(1000000)
 BENCHMARK(BM_RebuildCuda) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RebuildCudaThreePass) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);

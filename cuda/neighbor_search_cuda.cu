@@ -1,8 +1,8 @@
 // CUDA neighbour search: cell keys → CUB stable radix sort → first point of each cell (binary search)
 // → sorted 16-byte points. Lists in one pass (build_neighbors_kernel: one walk, row offsets by a
 // single-pass scan with decoupled look-back, entries from the walk's hit masks), or in three (count →
-// CUB scan → fill, which walks again), both in the order of detail::for_each_neighbor, the walk the
-// CPU twin (host/neighbor_search_cpu.cpp) runs.
+// CUB scan → fill, which walks again; a warp per query, or a thread per query for large sets), all in
+// the order of detail::for_each_neighbor, the walk the CPU twin (host/neighbor_search_cpu.cpp) runs.
 #include <cub/block/block_reduce.cuh>
 #include <cuda/atomic>
 
@@ -53,10 +53,10 @@ __global__ void finish_bin_kernel(const Vec3* __restrict__ points, const std::ui
   }
 }
 
-// Both list builds give a query a warp and each stencil cell a lane (27 of 32 lanes; see
-// for_each_neighbor_in_stencil_cell): the chain of dependent loads per thread is one cell long
-// instead of 27, which is what bounds the search's latency on small sets. A lane's entries are
-// placed by an exclusive scan over the lanes, so they land in for_each_neighbor's order.
+// Below thread_walk_min_queries both list builds give a query a warp and each stencil cell a lane
+// (27 of 32 lanes; see for_each_neighbor_in_stencil_cell): the chain of dependent loads per thread is
+// one cell long instead of 27, which is what bounds the search's latency on small sets. A lane's
+// entries are placed by an exclusive scan over the lanes, so they land in for_each_neighbor's order.
 constexpr unsigned warps_per_block = block_threads / 32;
 static_assert(warps_per_block == neighbor_tile_queries, "a tile of the one-pass build is a block");
 
@@ -268,6 +268,41 @@ __global__ void __launch_bounds__(block_threads)
   }
 }
 
+// A thread per query (query sets of thread_walk_min_queries and more): the walk of
+// detail::for_each_neighbor itself.
+__global__ void __launch_bounds__(block_threads)
+    count_neighbors_thread_kernel(GridSetView set, const Vec3* __restrict__ q, std::uint32_t nq,
+                                  std::uint32_t q_offset, float r2, std::uint32_t* __restrict__ counts,
+                                  unsigned long long* __restrict__ total) {
+  const std::uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+  std::uint32_t c = 0;
+  if (i < nq) {
+    const std::uint32_t self = q_offset == no_index ? no_index : q_offset + i;
+    for_each_neighbor(set, q[i], self, r2, [&](std::uint32_t, const Float4&) { ++c; });
+    counts[i] = c;
+  } else if (i == nq) {
+    counts[i] = 0;  // the scan's extra element: offsets[nq] becomes the total
+  }
+  using Reduce = cub::BlockReduce<unsigned long long, block_threads>;
+  __shared__ typename Reduce::TempStorage temp;
+  const unsigned long long block_total = Reduce(temp).Sum(static_cast<unsigned long long>(c));
+  if (threadIdx.x == 0 && block_total > 0) atomicAdd(total, block_total);
+}
+
+__global__ void __launch_bounds__(block_threads)
+    fill_neighbors_thread_kernel(GridSetView set, const Vec3* __restrict__ q, std::uint32_t nq,
+                                 std::uint32_t q_offset, float r2, const std::uint32_t* __restrict__ offsets,
+                                 std::uint32_t* __restrict__ indices, const unsigned long long* __restrict__ total,
+                                 unsigned long long capacity) {
+  const std::uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i >= nq || *total > capacity) return;  // too small: resolve() grows the list and fills it again
+  const std::uint32_t self = q_offset == no_index ? no_index : q_offset + i;
+  std::uint32_t w = offsets[i];
+  for_each_neighbor(set, q[i], self, r2, [&](std::uint32_t j, const Float4&) { indices[w++] = j; });
+}
+
+bool thread_walk(std::uint32_t nq) { return nq >= thread_walk_min_queries; }
+
 }  // namespace
 
 void bin_points(Context& ctx, const GridSpec& spec, const Vec3* points, std::uint32_t n, std::uint32_t index_offset,
@@ -305,8 +340,13 @@ void count_and_scan_neighbors(Context& ctx, const GridSetView& grids, const Vec3
                               unsigned long long* total) {
   cudaStream_t s = to_stream(ctx.stream());
   FGN_CUDA_CHECK(cudaMemsetAsync(total, 0, sizeof(unsigned long long), s));
-  count_neighbors_kernel<<<grid_size(std::size_t{nq} + 1, warps_per_block), block_threads, 0, s>>>(
-      grids, q, nq, q_offset, r2, counts, total);
+  if (thread_walk(nq)) {
+    count_neighbors_thread_kernel<<<grid_size(std::size_t{nq} + 1, block_threads), block_threads, 0, s>>>(
+        grids, q, nq, q_offset, r2, counts, total);
+  } else {
+    count_neighbors_kernel<<<grid_size(std::size_t{nq} + 1, warps_per_block), block_threads, 0, s>>>(
+        grids, q, nq, q_offset, r2, counts, total);
+  }
   FGN_CUDA_CHECK_LAUNCH(s);
   exclusive_sum_async(ctx, counts, offsets, std::size_t{nq} + 1);
 }
@@ -316,8 +356,13 @@ void fill_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::
                     std::size_t capacity) {
   if (nq == 0) return;
   cudaStream_t s = to_stream(ctx.stream());
-  fill_neighbors_kernel<<<grid_size(nq, warps_per_block), block_threads, 0, s>>>(grids, q, nq, q_offset, r2, offsets,
-                                                                                 indices, total, capacity);
+  if (thread_walk(nq)) {
+    fill_neighbors_thread_kernel<<<grid_size(nq, block_threads), block_threads, 0, s>>>(
+        grids, q, nq, q_offset, r2, offsets, indices, total, capacity);
+  } else {
+    fill_neighbors_kernel<<<grid_size(nq, warps_per_block), block_threads, 0, s>>>(grids, q, nq, q_offset, r2,
+                                                                                   offsets, indices, total, capacity);
+  }
   FGN_CUDA_CHECK_LAUNCH(s);
 }
 

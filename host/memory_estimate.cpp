@@ -9,13 +9,18 @@ namespace fgn {
 namespace {
 
 // Coefficients fitted to the peak bytes held (detail::allocation_stats) over three steps of the
-// 4k and 30k dam collapses with the CPU backend, whose buffers are those of the CUDA backend:
-//   MPS 33.2 MiB (32,224 particles, 4,000 fluid) and 127.9 MiB (87,856, 30,000);
-//   FGN 25.8 MiB and 119.9 MiB (shipped model, layer-by-layer inference).
-// The MPS fit also matches the GPU's measured use on an H100 (bench/RESULTS.md): 30k 130 MiB
-// (fit 132), 200k 724 MiB (fit 700), 1M 3224 MiB (fit 3183).
+// 4k and 30k dam collapses (32,224 particles, 4,000 fluid; 87,856, 30,000) with the shipped model:
+//   MPS 33.2 MiB and 127.9 MiB, the same buffers on both backends (CPU backend). The fit also
+//   matches the GPU's measured use on an H100 (bench/RESULTS.md): 30k 130 MiB (fit 132), 200k
+//   724 MiB (fit 700), 1M 3224 MiB (fit 3183).
+//   FGN on the CPU 25.8 MiB and 119.9 MiB (the node networks streamed, nn::Network::infer).
+//   FGN on the GPU 60.4 MiB and 290.0 MiB: the layer-by-layer inference (nn::Network::forward with
+//   its cache, every layer's activations held), measured on the CPU backend running that path. On
+//   an H100 the device peaks of the water fall, the bunny and test scene 0 are 311, 70.8 and 96.4 MB
+//   (fit 287, 82.4 and 95.4 MB; 2026-12-21).
 constexpr double mps_per_particle = 825, mps_per_fluid = 2053;
-constexpr double fgn_per_particle = 502, fgn_per_fluid = 2722;
+constexpr double fgn_cpu_per_particle = 502, fgn_cpu_per_fluid = 2722;
+constexpr double fgn_gpu_per_particle = 1114, fgn_gpu_per_fluid = 6873;
 constexpr double margin = 1.25;  // splashes and compression change the neighbour counts
 
 std::string gib(double bytes) {
@@ -26,14 +31,18 @@ std::string gib(double bytes) {
 
 }  // namespace
 
-MemoryEstimate estimate_memory(SolverKind solver, const ParticleCounts& counts) {
+MemoryEstimate estimate_memory(SolverKind solver, const ParticleCounts& counts, Backend backend) {
   MemoryEstimate e;
   e.solver = solver;
   e.particles = counts.total();
   e.fluid = counts.fluid;
-  const bool mps = solver == SolverKind::mps;
-  e.bytes = static_cast<std::size_t>((mps ? mps_per_particle : fgn_per_particle) * static_cast<double>(e.particles) +
-                                     (mps ? mps_per_fluid : fgn_per_fluid) * static_cast<double>(e.fluid));
+  const bool gpu = backend == Backend::cuda;
+  const double per_particle = solver == SolverKind::mps ? mps_per_particle
+                              : gpu                     ? fgn_gpu_per_particle
+                                                        : fgn_cpu_per_particle;
+  const double per_fluid = solver == SolverKind::mps ? mps_per_fluid : gpu ? fgn_gpu_per_fluid : fgn_cpu_per_fluid;
+  e.bytes = static_cast<std::size_t>(per_particle * static_cast<double>(e.particles) +
+                                     per_fluid * static_cast<double>(e.fluid));
   return e;
 }
 
@@ -57,7 +66,7 @@ void require_device_memory(const Context& ctx, SolverKind solver, const Scene& s
     what += detail::concat(" (with the fluid its emitters let in by step ", scene.run.steps, ")");
   std::size_t free_bytes = 0, total_bytes = 0;
   detail::cuda::memory_info(free_bytes, total_bytes);
-  require_memory(estimate_memory(solver, at_end), free_bytes, total_bytes, what);
+  require_memory(estimate_memory(solver, at_end, Backend::cuda), free_bytes, total_bytes, what);
 }
 
 }  // namespace fgn

@@ -105,7 +105,7 @@ void NeighborList::set_single_pass(bool on) {
 void NeighborList::enqueue_cuda_build([[maybe_unused]] Context& ctx, [[maybe_unused]] bool refill) {
   [[maybe_unused]] const auto nq = static_cast<std::uint32_t>(rows_);
   [[maybe_unused]] const float r2 = radius_ * radius_;
-  if (single_pass_) {
+  if (detail::gpu_list_in_one_pass(single_pass_, nq)) {
     FGN_CUDA_CALL(detail::cuda::build_neighbors(ctx, grids_, queries_, nq, query_offset_, r2, offsets_.data(),
                                                 indices_.data(), scratch_.data(), indices_.capacity()));
     return;
@@ -140,7 +140,7 @@ void find_neighbors_async(Context& ctx, QueryPoints queries, float radius,
   out.offsets_.resize(nq + 1);
 
   if (ctx.is_cuda()) {
-    if (out.single_pass_) {
+    if (detail::gpu_list_in_one_pass(out.single_pass_, nq)) {
       out.scratch_.resize(detail::neighbor_scratch_words(nq));
     } else {
       out.counts_.resize(nq + 1);

@@ -8,6 +8,8 @@
 #                FRAMES (training frames per epoch and net, 6000), STEPS (1000), EVERY (2),
 #                PHYSICS_STEPS (300), PHYSICS_EVERY (3), RESIDUAL_WEIGHT (the pressure net's
 #                pressure-equation residual in its loss; 1, as the shipped model; 0: MSE only),
+#                WEIGHT_SUM (1: the pressure net reads the kernel-weight sum w_sum as its seventh feature,
+#                as the shipped model; 0: the six features of docs/model_format.md without it),
 #                PRESSURE_LAYERS and PRESSURE_CUTOFF (its message-passing layers and graph radius in l0;
 #                default the paper's 2 and 1.705), PRESSURE_EPOCHS (EPOCHS), PRESSURE_LR_STEP (2)
 set -euo pipefail
@@ -24,6 +26,7 @@ every=${EVERY:-2}
 physics_every=${PHYSICS_EVERY:-3}
 residual_weight=${RESIDUAL_WEIGHT:-1}
 pressure_arch=()
+[ "${WEIGHT_SUM:-1}" = 1 ] && pressure_arch+=(--weight-sum)
 [ -n "${PRESSURE_LAYERS:-}" ] && pressure_arch+=(--layers "$PRESSURE_LAYERS")
 [ -n "${PRESSURE_CUTOFF:-}" ] && pressure_arch+=(--cutoff "$PRESSURE_CUTOFF")
 pressure_epochs=${PRESSURE_EPOCHS:-$epochs}

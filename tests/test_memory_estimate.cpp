@@ -1,7 +1,7 @@
-// Memory estimates: the allocation ledger counts what buffers hold, the estimate of each solver is
-// within its stated range of the peak actually held on scenes the coefficients were not fitted to
-// (CPU here; on the GPU the device peak, CUDA cases), and a run that does not fit is refused with the
-// numbers.
+// Memory estimates: the allocation ledger counts what buffers hold, the estimate of each solver on
+// each backend is within its stated range of the peak actually held on scenes the coefficients were
+// not fitted to (CPU here; on the GPU the device peak, CUDA cases), and a run that does not fit is
+// refused with the numbers.
 #include <gtest/gtest.h>
 
 #include <string>
@@ -58,7 +58,7 @@ void expect_estimate_bounds_peak(Backend backend) {
     const HostParticles p = build_particles(s);
     for (SolverKind kind : {SolverKind::mps, SolverKind::fgn}) {
       const double peak = static_cast<double>(solver_peak(backend, kind, s, p, model));
-      const double estimate = static_cast<double>(estimate_memory(kind, p.counts()).bytes);
+      const double estimate = static_cast<double>(estimate_memory(kind, p.counts(), backend).bytes);
       SCOPED_TRACE(std::string(file) + (kind == SolverKind::mps ? " MPS" : " FGN"));
       // The refusal adds 25 %: the estimate with it must cover the peak, and the estimate alone must
       // not be far above it (a useless refusal).
@@ -80,7 +80,7 @@ TEST(MemoryEstimate, RefusesARunThatDoesNotFitWithTheNumbers) {
   c.fluid = 1000000;
   c.wall = 300000;
   c.dummy = 300000;
-  const MemoryEstimate e = estimate_memory(SolverKind::mps, c);
+  const MemoryEstimate e = estimate_memory(SolverKind::mps, c, Backend::cuda);
   EXPECT_GT(e.bytes, 3ull << 30);  // about 3 GiB for a million fluid particles
   const std::size_t gib = std::size_t{1} << 30;
   EXPECT_NO_THROW(require_memory(e, 8 * gib, 16 * gib, "big.json"));

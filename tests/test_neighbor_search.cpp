@@ -8,6 +8,7 @@
 
 #include "cpu_isa.hpp"
 #include "fgn/context.hpp"
+#include "fgn/detail/neighbor_search_impl.hpp"
 #include "fgn/error.hpp"
 #include "fgn/neighbor_search.hpp"
 #include "test_util.hpp"
@@ -248,6 +249,23 @@ TEST(NeighborSearchCuda, IdenticalToCpuOnRandomPoints) {
     for (bool one : gpu_builds)  // same order, not only the same sets
       EXPECT_EQ(self_neighbors(Backend::cuda, pts, radius, spec, one), cpu)
           << "radius " << radius << ", " << build_name(one);
+  }
+}
+
+// A query set large enough for the thread-per-query walk (detail::thread_walk_min_queries; built in
+// three passes whichever build is asked for), searched into a fresh list (grown and filled again),
+// alone and against a second set.
+TEST(NeighborSearchCuda, LargeQuerySetsMatchCpu) {
+  FGN_REQUIRE_CUDA();
+  const auto pts = test::random_points(detail::thread_walk_min_queries + 5000, {0, 0, 0}, {1, 1, 1}, 23);
+  const float radius = 0.03f;  // about 30 neighbours a point
+  const GridSpec spec = make_grid({0, 0, 0}, {1, 1, 1}, radius);
+  const Rows cpu = self_neighbors(Backend::cpu, pts, radius, spec);
+  const auto boundary = test::random_points(40000, {0, 0, 0}, {1, 1, 0.1f}, 24);
+  const Rows cpu_two = two_set_query(Backend::cpu, boundary, pts, radius, spec);
+  for (bool one : gpu_builds) {
+    EXPECT_EQ(self_neighbors(Backend::cuda, pts, radius, spec, one), cpu) << build_name(one);
+    EXPECT_EQ(two_set_query(Backend::cuda, boundary, pts, radius, spec, one), cpu_two) << build_name(one);
   }
 }
 

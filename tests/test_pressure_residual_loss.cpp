@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cfloat>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -16,6 +17,7 @@
 #include "fgn/buffer.hpp"
 #include "fgn/context.hpp"
 #include "fgn/dataset.hpp"
+#include "fgn/detail/mps_ops.hpp"
 #include "fgn/error.hpp"
 #include "fgn/evaluation.hpp"
 #include "fgn/label_recorder.hpp"
@@ -278,6 +280,18 @@ TEST_F(PressureTrainingTermCuda, AssemblyAndTermAgreeWithCpu) {
   const PressureEquation g = gpu.eq.to_host();
   ASSERT_EQ(g.rows(), eq.rows());
   EXPECT_EQ(g.unknown, eq.unknown);
+  // b_r = γ ρ/dt² (n_r − n0)/n0 − (1 − γ) ρ/dt ⟨∇·u⟩_r is a small difference of float sums over the
+  // row's neighbours, which the two searches list in different orders: the backends agree to a few
+  // float roundings of n_r ≈ n0 (each worth about γ ρ/dt² · ε), not to a few roundings of b_r.
+  const detail::mps::Coefficients mps = detail::mps::make_coefficients(fr.scene, fr.lattice);
+  const double b_rounding = 8.0 * FLT_EPSILON * mps.gamma * mps.rho / (static_cast<double>(mps.dt) * mps.dt);
+  double row_abs_max = 0;  // max_r Σ_k |A_rk| over the unknown rows
+  for (std::uint32_t r = 0; r < eq.rows(); ++r) {
+    if (!eq.unknown[r]) continue;
+    double sum = std::abs(eq.diag[r]);
+    for (std::uint32_t k = 0; k < eq.row_len[r]; ++k) sum += std::abs(eq.vals[eq.offsets[r] + k]);
+    row_abs_max = std::max(row_abs_max, sum);
+  }
   for (std::uint32_t r = 0; r < eq.rows(); ++r) {
     ASSERT_EQ(g.row_len[r], eq.row_len[r]) << "row " << r;
     std::map<std::uint32_t, float> a, b;
@@ -291,7 +305,7 @@ TEST_F(PressureTrainingTermCuda, AssemblyAndTermAgreeWithCpu) {
       EXPECT_NEAR(b[c], v, 1e-6f * std::abs(v)) << "row " << r << ", column " << c;
     }
     EXPECT_NEAR(g.diag[r], eq.diag[r], 1e-6 * std::abs(eq.diag[r])) << "row " << r;
-    EXPECT_NEAR(g.b[r], eq.b[r], 1e-5 * std::abs(eq.b[r]) + 1e-6 * eq.rhs_norm() / std::sqrt(eq.rows())) << "row " << r;
+    EXPECT_NEAR(g.b[r], eq.b[r], 1e-5 * std::abs(eq.b[r]) + b_rounding) << "row " << r;
   }
   const double alpha = 0.5;
   std::vector<float> dc(no.nodes.size(), 0.f), dg(no.nodes.size(), 0.f);
@@ -299,7 +313,15 @@ TEST_F(PressureTrainingTermCuda, AssemblyAndTermAgreeWithCpu) {
   EXPECT_NEAR(vg, vc, 1e-5 * vc);
   double gmax = 0;
   for (float d : dc) gmax = std::max(gmax, std::abs(static_cast<double>(d)));
-  for (std::size_t k = 0; k < dc.size(); ++k) EXPECT_NEAR(dg[k], dc[k], 1e-4 * gmax) << "node " << k;
+  // dout_k = 2 α sd (A e)_r / ‖b‖² with e = A p̂ − b: b's roundings above move it by up to
+  // 2 α sd max_r Σ_k |A_rk| · b_rounding / ‖b‖².
+  const double b_norm = eq.rhs_norm();
+  const double dout_rounding = 2.0 * alpha * sd * row_abs_max * b_rounding / (b_norm * b_norm);
+  for (std::size_t k = 0; k < dc.size(); ++k)
+    EXPECT_NEAR(dg[k], dc[k], 1e-4 * gmax + dout_rounding) << "node " << k;
+  // Both allowances stay small next to what they bound.
+  EXPECT_LT(b_rounding, 1e-3 * b_norm / std::sqrt(static_cast<double>(eq.unknowns())));
+  EXPECT_LT(dout_rounding, 0.05 * gmax);
   // A rerun on the GPU gives the same bits (fixed-order sums).
   std::vector<float> again(no.nodes.size(), 0.f);
   EXPECT_EQ(gpu.term(no.out, mean, sd, alpha, &again), vg);

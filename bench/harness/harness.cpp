@@ -145,11 +145,15 @@ Scene dam_collapse_scene(std::size_t fluid, std::uint64_t seed) {
   return sc;
 }
 
-double device_used_mib(const Context& ctx) {
-  if (!ctx.is_cuda()) return 0.0;
-  std::size_t free_bytes = 0, total = 0;
-  detail::cuda::memory_info(free_bytes, total);
-  return static_cast<double>(total - free_bytes) / (1024.0 * 1024.0);
+DevicePeak::DevicePeak(const Context& ctx) : gpu_(ctx.is_cuda()) {
+  if (!gpu_) return;
+  base_ = detail::allocation_stats(MemorySpace::device).current;
+  detail::reset_allocation_peak(MemorySpace::device);
+}
+
+double DevicePeak::mib() const {
+  if (!gpu_) return 0.0;
+  return static_cast<double>(detail::allocation_stats(MemorySpace::device).peak - base_) / (1024.0 * 1024.0);
 }
 
 std::string fmt(double v, int significant) {

@@ -41,12 +41,12 @@ SuiteResult run_breakdown(const Options& o) {
   for (const bool fused : {false, true}) {
     if (fused && !ctx.is_cuda()) continue;
     log(fused ? "FGN (fused inference)" : "FGN");
-    const double mib0 = device_used_mib(ctx);
+    const DevicePeak memory(ctx);
     FgnSolver solver(ctx, scene, initial, model, model_desc);
     solver.set_fused_inference(fused);
     Variant v{fused ? "FGN, fused inference" : "FGN", {}, 0};
     v.timing = time_solver(ctx, solver, warmup, steps, stage_steps);
-    v.timing.device_mib = device_used_mib(ctx) - mib0;
+    v.timing.device_mib = memory.mib();
     fgn.push_back(v);
   }
   struct MpsSetting {
@@ -62,13 +62,13 @@ SuiteResult run_breakdown(const Options& o) {
     sc.solver.mps.cg_tolerance = s.tol;
     sc.solver.mps.cg_relative = s.relative;
     sc.solver.mps.cg_max_iterations = s.cap;
-    const double mib0 = device_used_mib(ctx);
+    const DevicePeak memory(ctx);
     MpsSolver solver(ctx, sc, initial);
     double iterations = 0;
     Variant v{s.label, {}, 0};
     v.timing = time_solver(ctx, solver, warmup, steps, stage_steps,
                            [&] { iterations += solver.last_stats().cg_iterations; });
-    v.timing.device_mib = device_used_mib(ctx) - mib0;
+    v.timing.device_mib = memory.mib();
     v.cg_iterations = iterations / steps;
     mps.push_back(v);
   }

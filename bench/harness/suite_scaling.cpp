@@ -97,7 +97,7 @@ SuiteResult run_scaling(const Options& o) {
       try {
         for (int c = 0; c < col_count; ++c) {
           if (c == col_fgn_fused && !gpu) continue;
-          const double mib0 = device_used_mib(ctx);
+          const DevicePeak memory(ctx);
           StepTiming t;
           if (c == col_fgn || c == col_fgn_fused) {
             FgnSolver solver(ctx, scene, initial, model, model_desc);
@@ -120,7 +120,7 @@ SuiteResult run_scaling(const Options& o) {
             });
           }
           ms[c].push_back(t.median_ms);
-          row.mib[c] = std::max(row.mib[c], device_used_mib(ctx) - mib0);
+          row.mib[c] = std::max(row.mib[c], memory.mib());
           row.ran[c] = true;
         }
       } catch (const DeviceError& e) {

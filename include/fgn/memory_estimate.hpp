@@ -28,10 +28,12 @@ struct MemoryEstimate {
   std::size_t bytes = 0;  // the solver's peak, allocation_stats measure
 };
 
-// bytes = per_particle · particles + per_fluid · fluid, with coefficients measured on the solvers'
-// own peaks (host/memory_estimate.cpp says where; tests/test_memory_estimate.cpp checks them on
-// other scenes).
-MemoryEstimate estimate_memory(SolverKind solver, const ParticleCounts& counts);
+// bytes = per_particle · particles + per_fluid · fluid on `backend`, with coefficients measured on
+// the solvers' own peaks (host/memory_estimate.cpp says where; tests/test_memory_estimate.cpp checks
+// them on other scenes). The FGN solver holds more on the GPU, whose layer-by-layer inference keeps
+// every layer's activations, than on the CPU, which streams the node networks. The FGN coefficients
+// are those of the shipped model's architecture; the fused GPU inference holds less than its estimate.
+MemoryEstimate estimate_memory(SolverKind solver, const ParticleCounts& counts, Backend backend);
 
 // Throws OutOfDeviceMemory, naming `what` (the scene), the estimate with a margin of 25 %, and the
 // free and total memory, when the margin-inflated estimate exceeds `free_bytes`.

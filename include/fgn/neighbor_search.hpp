@@ -93,6 +93,7 @@ class NeighborList {
   std::vector<std::vector<std::uint32_t>> rows_to_host() const;
   // How the GPU builds the list (the same list either way): in one pass (the default: one walk of
   // the candidates, offsets by a single-pass scan) or in three (count, scan, fill: three walks).
+  // Query sets of detail::thread_walk_min_queries and more are built in three passes either way.
   // Not while a build is pending: its refill in resolve() needs the scratch of the build it began with.
   void set_single_pass(bool on);
   bool single_pass() const { return single_pass_; }

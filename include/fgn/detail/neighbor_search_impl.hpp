@@ -35,6 +35,16 @@ inline std::size_t neighbor_scratch_words(std::uint32_t nq) {
   return 2 + (std::size_t{nq} + neighbor_tile_queries - 1) / neighbor_tile_queries;
 }
 
+// The GPU walks a query set a warp per query (a lane per stencil cell: the short dependent-load
+// chains suit small, latency-bound sets) below this many queries, and a thread per query from it on
+// (enough queries to fill the card; the cell-ordered queries read coalesced). The one-pass build is
+// a warp walk, so from this size on the list is built in three passes whatever
+// NeighborList::set_single_pass asks.
+inline constexpr std::uint32_t thread_walk_min_queries = 1u << 18;
+inline bool gpu_list_in_one_pass(bool single_pass, std::uint32_t nq) {
+  return single_pass && nq < thread_walk_min_queries;
+}
+
 namespace cuda {
 void bin_points(Context& ctx, const GridSpec& spec, const Vec3* points, std::uint32_t n, std::uint32_t index_offset,
                 BinArrays a);
@@ -43,7 +53,7 @@ void bin_points(Context& ctx, const GridSpec& spec, const Vec3* points, std::uin
 void build_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset,
                      float r2, std::uint32_t* offsets, std::uint32_t* indices, unsigned long long* scratch,
                      std::size_t capacity);
-// The same in three passes:
+// The same in three passes (a warp or a thread per query, by thread_walk_min_queries):
 // Writes counts and their sum (into *total, device memory), and the exclusive scan of counts into
 // offsets (nq + 1 entries). Enqueued only.
 void count_and_scan_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq,
