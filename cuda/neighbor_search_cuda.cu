@@ -301,8 +301,6 @@ __global__ void __launch_bounds__(block_threads)
   for_each_neighbor(set, q[i], self, r2, [&](std::uint32_t j, const Float4&) { indices[w++] = j; });
 }
 
-bool thread_walk(std::uint32_t nq) { return nq >= thread_walk_min_queries; }
-
 }  // namespace
 
 void bin_points(Context& ctx, const GridSpec& spec, const Vec3* points, std::uint32_t n, std::uint32_t index_offset,
@@ -340,7 +338,7 @@ void count_and_scan_neighbors(Context& ctx, const GridSetView& grids, const Vec3
                               unsigned long long* total) {
   cudaStream_t s = to_stream(ctx.stream());
   FGN_CUDA_CHECK(cudaMemsetAsync(total, 0, sizeof(unsigned long long), s));
-  if (thread_walk(nq)) {
+  if (gpu_thread_walk(nq)) {
     count_neighbors_thread_kernel<<<grid_size(std::size_t{nq} + 1, block_threads), block_threads, 0, s>>>(
         grids, q, nq, q_offset, r2, counts, total);
   } else {
@@ -356,7 +354,7 @@ void fill_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::
                     std::size_t capacity) {
   if (nq == 0) return;
   cudaStream_t s = to_stream(ctx.stream());
-  if (thread_walk(nq)) {
+  if (gpu_thread_walk(nq)) {
     fill_neighbors_thread_kernel<<<grid_size(nq, block_threads), block_threads, 0, s>>>(
         grids, q, nq, q_offset, r2, offsets, indices, total, capacity);
   } else {

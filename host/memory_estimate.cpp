@@ -18,9 +18,10 @@ namespace {
 //   its cache, every layer's activations held), measured on the CPU backend running that path. On
 //   an H100 the device peaks of the water fall, the bunny and test scene 0 are 311, 70.8 and 96.4 MB
 //   (fit 287, 82.4 and 95.4 MB; 2026-12-21).
-constexpr double mps_per_particle = 825, mps_per_fluid = 2053;
-constexpr double fgn_cpu_per_particle = 502, fgn_cpu_per_fluid = 2722;
-constexpr double fgn_gpu_per_particle = 1114, fgn_gpu_per_fluid = 6873;
+struct Coefficients {
+  double per_particle, per_fluid;  // bytes
+};
+constexpr Coefficients mps_bytes{825, 2053}, fgn_cpu_bytes{502, 2722}, fgn_gpu_bytes{1114, 6873};
 constexpr double margin = 1.25;  // splashes and compression change the neighbour counts
 
 std::string gib(double bytes) {
@@ -36,13 +37,11 @@ MemoryEstimate estimate_memory(SolverKind solver, const ParticleCounts& counts, 
   e.solver = solver;
   e.particles = counts.total();
   e.fluid = counts.fluid;
-  const bool gpu = backend == Backend::cuda;
-  const double per_particle = solver == SolverKind::mps ? mps_per_particle
-                              : gpu                     ? fgn_gpu_per_particle
-                                                        : fgn_cpu_per_particle;
-  const double per_fluid = solver == SolverKind::mps ? mps_per_fluid : gpu ? fgn_gpu_per_fluid : fgn_cpu_per_fluid;
-  e.bytes = static_cast<std::size_t>(per_particle * static_cast<double>(e.particles) +
-                                     per_fluid * static_cast<double>(e.fluid));
+  const Coefficients& k = solver == SolverKind::mps  ? mps_bytes
+                          : backend == Backend::cuda ? fgn_gpu_bytes
+                                                     : fgn_cpu_bytes;
+  e.bytes = static_cast<std::size_t>(k.per_particle * static_cast<double>(e.particles) +
+                                     k.per_fluid * static_cast<double>(e.fluid));
   return e;
 }
 

@@ -97,7 +97,7 @@ class SampleBuilder {
   // the residual loss term; a net that reads the divergence takes it from that assembly either way.
   SampleBuilder(Context& ctx, const TrainingData& data, const nn::NetModel& net, bool equation = false)
       : ctx_(ctx), data_(data), role_(net.role), cutoff_(net.cutoff_l0 * data.l0),
-        divergence_(nn::reads_divergence(net)), weight_sum_(nn::reads_weight_sum(net)),
+        inputs_(net.inputs.size()), divergence_(nn::reads_divergence(net)), weight_sum_(nn::reads_weight_sum(net)),
         equation_needed_(divergence_ || equation), x_(ctx.space()), v_(ctx.space()), kind_(ctx.space()),
         nstar_(ctx.space()), carry_(ctx.space()), field_(ctx.space()), pressure_(ctx.space()),
         divergence_buf_(ctx.space()), weight_sum_buf_(ctx.space()), boundary_x_(ctx.space()), graph1_(ctx.space()),
@@ -211,8 +211,7 @@ class SampleBuilder {
       }
       gb.build_pressure(ctx_, x_.view(), carry_.view(), cutoff_, s.graph);
       NodeGraph& gr = s.graph;
-      const std::size_t cols = divergence_ ? (weight_sum_ ? 7 : 6) : 5;
-      s.features.resize(gr.num_nodes, cols);
+      s.features.resize(gr.num_nodes, inputs_);
       if (weight_sum_) {
         weight_sum_buf_.resize(gr.num_nodes);
         detail::parallel_for(ctx_, gr.num_nodes,
@@ -264,6 +263,7 @@ class SampleBuilder {
   const TrainingData& data_;
   NetRole role_;
   float cutoff_;
+  std::size_t inputs_;    // the net's features
   bool divergence_;       // the pressure net reads dt ⟨∇·u⟩ (nn::reads_divergence)
   bool weight_sum_;       // and Σ_j W_ij over its graph-2 edges (nn::reads_weight_sum)
   bool equation_needed_;  // pressure samples assemble their equation

@@ -41,9 +41,8 @@ inline std::size_t neighbor_scratch_words(std::uint32_t nq) {
 // a warp walk, so from this size on the list is built in three passes whatever
 // NeighborList::set_single_pass asks.
 inline constexpr std::uint32_t thread_walk_min_queries = 1u << 18;
-inline bool gpu_list_in_one_pass(bool single_pass, std::uint32_t nq) {
-  return single_pass && nq < thread_walk_min_queries;
-}
+inline bool gpu_thread_walk(std::uint32_t nq) { return nq >= thread_walk_min_queries; }
+inline bool gpu_list_in_one_pass(bool single_pass, std::uint32_t nq) { return single_pass && !gpu_thread_walk(nq); }
 
 namespace cuda {
 void bin_points(Context& ctx, const GridSpec& spec, const Vec3* points, std::uint32_t n, std::uint32_t index_offset,
