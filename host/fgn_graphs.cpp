@@ -15,6 +15,7 @@ FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::ClosePairsOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::CarriedNodesOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::FlagToCountOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::NodeEdgesOp)
+FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::CarriedPairsOp)
 
 namespace fgn {
 
@@ -35,8 +36,8 @@ NodeGraph::NodeGraph(MemorySpace s)
     : offsets(s), src(s), dst(s), t_offsets(s), t_edges(s), weight(s), distance(s), node_particle(s) {}
 
 nn::GraphView NodeGraph::view() const {
-  return {num_nodes,    num_nodes,   num_edges,         offsets.data(), src.data(),
-          dst.data(),   t_offsets.data(), t_edges.data()};
+  return {num_nodes,  num_nodes,  num_edges,  offsets.data(), src.data(), dst.data(),
+          with_transpose ? t_offsets.data() : nullptr, with_transpose ? t_edges.data() : nullptr};
 }
 
 GraphBuilder::GraphBuilder(Context& ctx, const GridSpec& grid)
@@ -59,6 +60,7 @@ void GraphBuilder::set_boundary(Context& ctx, Span<const Vec3> boundary) {
 }
 
 void GraphBuilder::finish_transpose(Context& ctx, NodeGraph& out) {
+  if (!out.with_transpose) return;
   const std::uint32_t E = out.num_edges;
   out.t_offsets.resize(std::size_t{out.num_nodes} + 1);
   out.t_edges.resize(E);
@@ -139,8 +141,7 @@ void GraphBuilder::build_collision(Context& ctx, const NodeGraph& g1, Span<const
   finish_transpose(ctx, out);
 }
 
-void GraphBuilder::build_pressure(Context& ctx, Span<const Vec3> x, Span<const std::uint8_t> carry, float cutoff,
-                                  NodeGraph& out) {
+void GraphBuilder::carried_nodes(Context& ctx, Span<const Vec3> x, Span<const std::uint8_t> carry, NodeGraph& out) {
   FGN_EXPECTS(carry.size() == x.size(), "GraphBuilder: ", carry.size(), " flags for ", x.size(), " particles");
   const auto n = static_cast<std::uint32_t>(x.size());
   used_.resize(std::max<std::uint32_t>(n, 1));
@@ -152,6 +153,12 @@ void GraphBuilder::build_pressure(Context& ctx, Span<const Vec3> x, Span<const s
   node_x_.resize(m);
   detail::parallel_for(ctx, n, g::CarriedNodesOp{carry.data(), slot_.data(), x.data(), out.node_particle.data(),
                                                  node_x_.data()});
+}
+
+void GraphBuilder::build_pressure(Context& ctx, Span<const Vec3> x, Span<const std::uint8_t> carry, float cutoff,
+                                  NodeGraph& out) {
+  carried_nodes(ctx, x, carry, out);
+  const std::uint32_t m = out.num_nodes;
   const Span<const Vec3> nodes(node_x_.data(), m);
   node_grid_.bin_async(ctx, nodes, 0);
   find_neighbors(ctx, {nodes, 0}, cutoff, {&node_grid_}, list_);
@@ -165,6 +172,36 @@ void GraphBuilder::build_pressure(Context& ctx, Span<const Vec3> x, Span<const s
   detail::parallel_for(ctx, m,
                        g::NodeEdgesOp{list_.offsets().data(), list_.indices().data(), node_x_.data(), cutoff,
                                       out.src.data(), out.dst.data(), out.weight.data(), out.distance.data()});
+  finish_transpose(ctx, out);
+}
+
+void GraphBuilder::build_pressure(Context& ctx, Span<const Vec3> x, Span<const std::uint8_t> carry, float cutoff,
+                                  const NeighborList& list, std::uint32_t first, NodeGraph& out) {
+  FGN_EXPECTS(list.num_rows() == x.size(), "GraphBuilder: a neighbour list of ", list.num_rows(), " rows for ",
+              x.size(), " particles");
+  FGN_EXPECTS(list.radius() >= cutoff, "GraphBuilder: a neighbour list at ", list.radius(),
+              " m cannot give the pairs within ", cutoff, " m");
+  carried_nodes(ctx, x, carry, out);
+  const std::uint32_t m = out.num_nodes;
+  const auto n = static_cast<std::uint32_t>(x.size());
+  counts_.resize(std::size_t{m} + 1);
+  g::CarriedPairsOp op{list.offsets().data(), list.indices().data(), carry.data(), slot_.data(), x.data(), first, cutoff,
+                       counts_.data(), nullptr, nullptr, nullptr, nullptr, nullptr};
+  detail::parallel_for(ctx, n, op);
+  out.offsets.resize(std::size_t{m} + 1);
+  out.num_edges = detail::exclusive_scan(ctx, counts_.data(), out.offsets.data(), m);
+  detail::parallel_for(ctx, 1, g::FillOp{out.num_edges, out.offsets.data() + m});
+  out.src.resize(out.num_edges);
+  out.dst.resize(out.num_edges);
+  out.weight.resize(out.num_edges);
+  out.distance.resize(out.num_edges);
+  op.counts = nullptr;
+  op.offsets_out = out.offsets.data();
+  op.src = out.src.data();
+  op.dst = out.dst.data();
+  op.weight = out.weight.data();
+  op.distance = out.distance.data();
+  detail::parallel_for(ctx, n, op);
   finish_transpose(ctx, out);
 }
 

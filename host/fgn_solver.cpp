@@ -126,6 +126,10 @@ struct FgnSolver::Impl {
         book(context, ps),
         moving(share ? MovingBoundary(context) : MovingBoundary(context, s, ps)),
         steps(start_step) {
+    // Inference needs the graphs' transposes only for GCN's message function.
+    graph1.with_transpose = nn::forward_needs_transpose(adv.model.config);
+    pairs.with_transpose = nn::forward_needs_transpose(col.model.config);
+    graph2.with_transpose = nn::forward_needs_transpose(prs.model.config);
     if (share) share_boundary(*share);
     book.set_removed(removed);
     book.set_sources(scene, start_step);
@@ -215,8 +219,13 @@ struct FgnSolver::Impl {
                                                           divergence.data(), carry.data()});
     mark(fgn_density);
 
-    // Graph 2 and the pressure net (eq. 24).
-    builder.build_pressure(ctx, solver_x, Span<const std::uint8_t>(carry.data(), n_solve), r_prs, graph2);
+    // Graph 2 and the pressure net (eq. 24). At a radius within the number density's (the paper's
+    // 1.705 l0 against 2.1 l0) its pairs are those of the density's list, at the same positions.
+    const Span<const std::uint8_t> carried(carry.data(), n_solve);
+    if (r_prs <= c.re_n)
+      builder.build_pressure(ctx, solver_x, carried, r_prs, list_n, nd, graph2);
+    else
+      builder.build_pressure(ctx, solver_x, carried, r_prs, graph2);
     stats.pressure_nodes = graph2.num_nodes;
     mark(fgn_graph2);
     ps.pressure.fill_zero(ctx.stream());

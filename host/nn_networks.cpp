@@ -303,6 +303,8 @@ bool message_from_string(const std::string& name, NetworkConfig::Message& m) {
   return false;
 }
 
+bool forward_needs_transpose(const NetworkConfig& config) { return config.message == NetworkConfig::Message::gcn; }
+
 template <class T>
 NetworkCache<T>::NetworkCache(MemorySpace space) : wsum(space), ones(space), coef(space) {}
 

@@ -1,6 +1,7 @@
 // The FGN graphs against brute force: graph 1 (advection), the close pairs (collision) and graph 2
 // (pressure) hold exactly the pairs within their cutoffs, with the MPS kernel weights, consistent
-// node maps and transposes; CPU and CUDA build identical graphs; the CPU sort primitive is a stable sort.
+// node maps and transposes; CPU and CUDA build identical graphs; graph 2 taken from a wider
+// neighbour list equals graph 2 from its own search; the CPU sort primitive is a stable sort.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -12,6 +13,7 @@
 #include "fgn/detail/mps_kernels.hpp"
 #include "fgn/detail/primitives.hpp"
 #include "fgn/fgn_graphs.hpp"
+#include "fgn/neighbor_search.hpp"
 #include "test_util.hpp"
 
 namespace fgn {
@@ -93,7 +95,8 @@ struct Built {
   HostGraph adv, col, prs;
 };
 
-Built build_all(Backend b, const Cloud& c, const std::vector<Vec3>& x_star, const std::vector<std::uint8_t>& carry) {
+Built build_all(Backend b, const Cloud& c, const std::vector<Vec3>& x_star, const std::vector<std::uint8_t>& carry,
+                bool with_transpose = true) {
   Context ctx(b);
   const MemorySpace sp = ctx.space();
   auto x = Buffer<Vec3>::from_host(c.x, sp);
@@ -103,12 +106,18 @@ Built build_all(Backend b, const Cloud& c, const std::vector<Vec3>& x_star, cons
   GraphBuilder builder(ctx, make_grid({-0.2f, -0.2f, -0.2f}, {0.8f, 0.8f, 0.5f}, 0.1f));
   builder.set_boundary(ctx, Span<const Vec3>(x.data(), c.nb));
   NodeGraph g1(sp), gc(sp), g2(sp);
+  for (NodeGraph* g : {&g1, &gc, &g2}) g->with_transpose = with_transpose;
   builder.build_advection(ctx, Span<const Vec3>(x.data(), x.size()), c.nb, 0.093f, g1);
   builder.build_collision(ctx, g1, Span<const Vec3>(xs.data(), xs.size()), Span<const ParticleKind>(kind.data(), kind.size()),
                           0.046f, gc);
   builder.build_pressure(ctx, Span<const Vec3>(xs.data(), xs.size()), Span<const std::uint8_t>(car.data(), car.size()),
                          0.08525f, g2);
   ctx.synchronize();
+  for (const NodeGraph* g : {&g1, &gc, &g2}) {
+    const nn::GraphView v = g->view();
+    EXPECT_EQ(v.t_offsets == nullptr, !with_transpose);
+    EXPECT_EQ(v.t_edges == nullptr, !with_transpose || g->num_edges == 0);
+  }
   return {to_host(g1), to_host(gc), to_host(g2)};
 }
 
@@ -175,6 +184,90 @@ TEST(FgnGraphs, GraphsHoldExactlyThePairsWithinTheirCutoffs) {
   EXPECT_EQ(b.prs.centres, b.prs.nodes);
 }
 
+// Graphs built for inference, without their transposes, have the same lists by destination.
+void expect_same_without_transpose(Backend backend) {
+  const Inputs in = make_inputs();
+  const Built with = build_all(backend, in.c, in.x_star, in.carry);
+  const Built without = build_all(backend, in.c, in.x_star, in.carry, false);
+  for (auto [a, b] : {std::pair{&with.adv, &without.adv}, std::pair{&with.col, &without.col},
+                      std::pair{&with.prs, &without.prs}}) {
+    EXPECT_EQ(b->nodes, a->nodes);
+    EXPECT_EQ(b->centres, a->centres);
+    EXPECT_EQ(b->offsets, a->offsets);
+    EXPECT_EQ(b->src, a->src);
+    EXPECT_EQ(b->dst, a->dst);
+    EXPECT_EQ(b->node_particle, a->node_particle);
+    EXPECT_EQ(b->weight, a->weight);
+    EXPECT_EQ(b->distance, a->distance);
+    EXPECT_TRUE(b->t_edges.empty());
+  }
+}
+
+TEST(FgnGraphs, InferenceGraphsWithoutTransposeKeepTheirLists) { expect_same_without_transpose(Backend::cpu); }
+
+// Graph 2 over the particles [first, n) of the inputs' x*: from its own search, or from a
+// neighbour list of those particles at a wider radius over all n (as the FGN step takes it from the
+// number density's list, whose entries include the dummies below `first`).
+HostGraph pressure_graph(Backend b, const Inputs& in, std::uint32_t first, bool from_list) {
+  Context ctx(b);
+  const MemorySpace sp = ctx.space();
+  const auto n = static_cast<std::uint32_t>(in.x_star.size());
+  auto xs = Buffer<Vec3>::from_host(in.x_star, sp);
+  auto car = Buffer<std::uint8_t>::from_host(in.carry, sp);
+  const GridSpec spec = make_grid({-0.2f, -0.2f, -0.2f}, {0.8f, 0.8f, 0.5f}, 0.105f);
+  GraphBuilder builder(ctx, spec);
+  const Span<const Vec3> x(xs.data() + first, n - first);
+  const Span<const std::uint8_t> carry(car.data() + first, n - first);
+  NodeGraph g2(sp);
+  CellGrid grid(sp, spec);
+  NeighborList list(sp);
+  if (from_list) {
+    grid.bin_async(ctx, Span<const Vec3>(xs.data(), n), 0);
+    find_neighbors(ctx, {x, first}, 0.105f, {&grid}, list);
+    builder.build_pressure(ctx, x, carry, 0.08525f, list, first, g2);
+  } else {
+    builder.build_pressure(ctx, x, carry, 0.08525f, g2);
+  }
+  ctx.synchronize();
+  return to_host(g2);
+}
+
+// Each row's edges as (source, weight, distance), ordered by source.
+std::vector<std::vector<std::tuple<std::uint32_t, float, float>>> rows_by_source(const HostGraph& h) {
+  std::vector<std::vector<std::tuple<std::uint32_t, float, float>>> rows(h.nodes);
+  for (std::uint32_t r = 0; r < h.nodes; ++r) {
+    for (std::uint32_t e = h.offsets[r]; e < h.offsets[r + 1]; ++e) rows[r].emplace_back(h.src[e], h.weight[e], h.distance[e]);
+    std::sort(rows[r].begin(), rows[r].end());
+  }
+  return rows;
+}
+
+void expect_pressure_graph_from_list(Backend backend) {
+  const Inputs in = make_inputs();
+  for (const std::uint32_t first : {0u, 144u, 150u}) {  // entries below `first` are not in x
+    SCOPED_TRACE(::testing::Message() << "first " << first);
+    const HostGraph searched = pressure_graph(Backend::cpu, in, first, false);
+    const HostGraph listed = pressure_graph(backend, in, first, true);
+    check_structure(searched);
+    ASSERT_EQ(listed.nodes, searched.nodes);
+    EXPECT_EQ(listed.edges, searched.edges);
+    EXPECT_EQ(listed.node_particle, searched.node_particle);
+    ASSERT_EQ(listed.offsets, searched.offsets);
+    for (std::uint32_t e = 0; e < listed.edges; ++e) ASSERT_EQ(listed.dst[e], searched.dst[e]);
+    const auto a = rows_by_source(listed), b = rows_by_source(searched);
+    for (std::uint32_t r = 0; r < listed.nodes; ++r) {
+      ASSERT_EQ(a[r].size(), b[r].size()) << r;
+      for (std::size_t k = 0; k < a[r].size(); ++k) {
+        ASSERT_EQ(std::get<0>(a[r][k]), std::get<0>(b[r][k])) << r;
+        ASSERT_NEAR(std::get<1>(a[r][k]), std::get<1>(b[r][k]), 1e-6f) << r;
+        ASSERT_NEAR(std::get<2>(a[r][k]), std::get<2>(b[r][k]), 1e-7f) << r;
+      }
+    }
+  }
+}
+
+TEST(FgnGraphs, PressureGraphFromAWiderListEqualsItsOwnSearch) { expect_pressure_graph_from_list(Backend::cpu); }
+
 // The CPU twin of the GPU's radix sort: the stable sort by key, for keys of one or two digit passes
 // and inputs long enough for several threads.
 TEST(FgnGraphs, CpuSortPairsIsTheStableSort) {
@@ -214,6 +307,16 @@ TEST(FgnGraphsCuda, IdenticalToCpu) {
     ASSERT_EQ(hg->weight.size(), hc->weight.size());
     for (std::size_t e = 0; e < hc->weight.size(); ++e) ASSERT_NEAR(hg->weight[e], hc->weight[e], 1e-5f);
   }
+}
+
+TEST(FgnGraphsCuda, PressureGraphFromAWiderListEqualsTheCpuSearch) {
+  FGN_REQUIRE_CUDA();
+  expect_pressure_graph_from_list(Backend::cuda);
+}
+
+TEST(FgnGraphsCuda, InferenceGraphsWithoutTransposeKeepTheirLists) {
+  FGN_REQUIRE_CUDA();
+  expect_same_without_transpose(Backend::cuda);
 }
 
 }  // namespace

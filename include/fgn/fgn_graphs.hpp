@@ -9,7 +9,8 @@
 //    n* ≥ β n0) at x**, edges every pair within the pressure cutoff.
 //
 // Edges go from a source node to a centre node (rows of destinations, nn::GraphView), with the
-// MPS kernel weight W(r, r0) = r0/r − 1 (paper eq. 6) and the transpose the backward pass needs.
+// MPS kernel weight W(r, r0) = r0/r − 1 (paper eq. 6) and, where asked for, the transpose (the
+// lists by source) that the backward pass and GCN's message function need.
 #pragma once
 
 #include <cstdint>
@@ -31,6 +32,10 @@ struct NodeGraph {
   Buffer<float> weight;                                         // W(r_ij, r0) per edge
   Buffer<float> distance;                                       // |x_i − x_j| per edge, m
   Buffer<std::uint32_t> node_particle;                          // particle index of each node
+  // Whether the builder makes t_offsets and t_edges. Inference of the kernel, mean and GN message
+  // functions reads only the lists by destination (nn::forward_needs_transpose); without the
+  // transpose, view() leaves those two null.
+  bool with_transpose = true;
   nn::GraphView view() const;
 };
 
@@ -51,8 +56,16 @@ class GraphBuilder {
                        float cutoff, NodeGraph& out);
   // Graph 2 over the particles with carry[i] != 0 (indices into x) at `cutoff`.
   void build_pressure(Context& ctx, Span<const Vec3> x, Span<const std::uint8_t> carry, float cutoff, NodeGraph& out);
+  // The same graph from `list`, a neighbour list of the positions x at a radius of at least
+  // `cutoff` (row i: the neighbours of x[i]; entries are global indices, x[0] being `first`), by
+  // keeping its carried pairs within the cutoff instead of searching again. Within a row the edges
+  // follow the list's order, not the search's.
+  void build_pressure(Context& ctx, Span<const Vec3> x, Span<const std::uint8_t> carry, float cutoff,
+                      const NeighborList& list, std::uint32_t first, NodeGraph& out);
 
  private:
+  // Graph 2's nodes: the carried particles in index order (node_particle, and their positions in node_x_).
+  void carried_nodes(Context& ctx, Span<const Vec3> x, Span<const std::uint8_t> carry, NodeGraph& out);
   void finish_transpose(Context& ctx, NodeGraph& g);
   GridSpec spec_;
   CellGrid boundary_grid_, fluid_grid_, node_grid_;

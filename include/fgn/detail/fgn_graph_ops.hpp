@@ -161,4 +161,48 @@ struct NodeEdgesOp {
   }
 };
 
+// Graph 2 from a neighbour list of the same positions at a radius of at least the cutoff: row i
+// of the list holds the neighbours of x[i] as global indices, x[0] being global index `first`
+// (lower indices, the dummies, carry no pressure). Keeps the pairs of carried particles closer
+// than the cutoff, in the list's order. count: per node; fill: writes them at offsets_out[node].
+struct CarriedPairsOp {
+  const std::uint32_t* offsets;
+  const std::uint32_t* indices;
+  const std::uint8_t* carry;
+  const std::uint32_t* slot;
+  const Vec3* x;
+  std::uint32_t first;
+  float cutoff;
+  std::uint32_t* counts;             // count pass (fill pass: null)
+  const std::uint32_t* offsets_out;  // fill pass
+  std::uint32_t* src;
+  std::uint32_t* dst;
+  float* weight;
+  float* distance;
+  FGN_HD void operator()(std::uint32_t i) const {
+    if (!carry[i]) return;
+    const std::uint32_t r = slot[i];
+    const Vec3 xi = x[i];
+    const float cutoff2 = cutoff * cutoff;
+    std::uint32_t n = 0, w = counts ? 0u : offsets_out[r];
+    for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
+      const std::uint32_t j = indices[e];
+      if (j < first || !carry[j - first]) continue;
+      const float d2 = distance2(x[j - first], xi);
+      if (!(d2 < cutoff2)) continue;
+      if (counts) {
+        ++n;
+      } else {
+        const float d = std::sqrt(d2);
+        src[w] = slot[j - first];
+        dst[w] = r;
+        distance[w] = d;
+        weight[w] = mps_weight(d, cutoff);
+        ++w;
+      }
+    }
+    if (counts) counts[r] = n;
+  }
+};
+
 }  // namespace fgn::detail::graph

@@ -55,6 +55,9 @@ struct NetworkConfig {
 const char* to_string(NetworkConfig::Message m);
 // The message function named `name` ("kernel", "mean", "gcn", "gn"); false for any other name.
 bool message_from_string(const std::string& name, NetworkConfig::Message& m);
+// Whether the network's forward pass reads the graph's transpose (GraphView t_offsets, t_edges):
+// only GCN's degree normalisation does. Every backward pass reads it.
+bool forward_needs_transpose(const NetworkConfig& config);
 
 // Layer sizes of one MLP and where its parameters sit in the network's flat parameter array.
 struct MlpLayout {
