@@ -51,6 +51,7 @@ struct LinearArgs {
   const float* w = nullptr;  // W(j, k) = w[j * w_out_stride + k * w_in_stride], j output, k input column
   std::uint32_t w_out_stride = 0, w_in_stride = 0;
   const float* bias = nullptr;  // per output column, or null
+  bool relu = false;            // y = max(·, 0) as it is stored
   float* y0 = nullptr;          // outputs [y0 | y1], row strides n0 and n1; a null output is skipped
   float* y1 = nullptr;
   std::uint32_t n0 = 0, n1 = 0;
@@ -136,7 +137,8 @@ __global__ void __launch_bounds__(threads) linear_kernel(LinearArgs p) {
 #pragma unroll
     for (unsigned j = 0; j < TN; ++j) {
       const unsigned c = tc + j * CT;
-      ys[tr + i * RT][c] = p.bias && c < bn ? acc[i][j] + p.bias[wcol0 + c] : acc[i][j];
+      const float v = p.bias && c < bn ? acc[i][j] + p.bias[wcol0 + c] : acc[i][j];
+      ys[tr + i * RT][c] = p.relu && !(v > 0.f) ? 0.f : v;  // ReLU as relu_forward writes it
     }
   __syncthreads();
   for (unsigned i = t; i < bm * bn; i += threads) {
@@ -627,7 +629,7 @@ __global__ void __launch_bounds__(threads) mse_grad_kernel(MatrixView<const floa
 // ----- entry points ------------------------------------------------------------------------------------
 
 void nn_linear_forward(Context& ctx, MatrixView<const float> a, MatrixView<const float> b, MatrixView<const float> w,
-                       const float* bias, MatrixView<float> y) {
+                       const float* bias, MatrixView<float> y, bool relu) {
   LinearArgs p;
   p.x0 = a.data;
   p.c0 = a.cols;
@@ -637,6 +639,7 @@ void nn_linear_forward(Context& ctx, MatrixView<const float> a, MatrixView<const
   p.w_out_stride = w.cols;
   p.w_in_stride = 1;
   p.bias = bias;
+  p.relu = relu;
   p.y0 = y.data;
   p.n0 = y.cols;
   p.rows = y.rows;

@@ -84,12 +84,12 @@ struct MlpPass {
     MatrixView<const T> in = a;
     for (std::size_t k = 0; k < layers(); ++k) {
       Matrix<T>& y = slots.get(rows, static_cast<std::uint32_t>(layout.sizes[k + 1]));
+      const bool relu = k + 1 < layers();
       if (k == 0 && layout.split > 0) {
-        linear2_forward<T>(ctx, a, b, weight(0), bias(0), y.view());
+        linear2_forward<T>(ctx, a, b, weight(0), bias(0), y.view(), relu);
       } else {
-        linear_forward<T>(ctx, in, weight(k), bias(k), y.view());
+        linear_forward<T>(ctx, in, weight(k), bias(k), y.view(), relu);
       }
-      if (k + 1 < layers()) relu_forward<T>(ctx, cview(y), y.view());
       act.push_back(&y);
       in = cview(y);
     }

@@ -201,6 +201,16 @@ void cpu_elementwise(std::size_t n, F f) {
   for (std::int64_t i = 0; i < m; ++i) f(static_cast<std::size_t>(i));
 }
 
+// y = max(x, 0) (y may be x), the one ReLU of the CPU path.
+template <class T>
+void cpu_relu(MatrixView<const T> x, MatrixView<T> y) {
+  cpu_elementwise(x.size(), [&](std::size_t i) { y.data[i] = x.data[i] > T(0) ? x.data[i] : T(0); });
+}
+template <class T>
+void cpu_relu(MatrixView<T> y) {
+  cpu_relu(MatrixView<const T>{y.data, y.rows, y.cols}, y);
+}
+
 // m_i = Σ_e w_e x[src_e] / Σ_e w_e (eq. 7), 0 where Σ_e w_e = 0.
 template <class T>
 void cpu_weighted_mean_forward(const GraphView& g, const T* w, MatrixView<const T> x, MatrixView<T> m, T* wsum) {
@@ -315,7 +325,8 @@ void check_linear(const char* op, MatrixView<const T> x, MatrixView<const T> w) 
 // ----- dense layers ---------------------------------------------------------------------------------
 
 template <class T>
-void linear_forward(Context& ctx, MatrixView<const T> x, MatrixView<const T> w, const T* b, MatrixView<T> y) {
+void linear_forward(Context& ctx, MatrixView<const T> x, MatrixView<const T> w, const T* b, MatrixView<T> y,
+                    bool relu) {
   constexpr const char* op = "linear_forward";
   const bool gpu = use_cuda<T>(ctx, op);
   check_linear(op, x, w);
@@ -323,10 +334,11 @@ void linear_forward(Context& ctx, MatrixView<const T> x, MatrixView<const T> w, 
   if (!y.data) return;
   if (gpu) {
     if constexpr (std::is_same_v<T, float>)
-      FGN_CUDA_CALL(detail::cuda::nn_linear_forward(ctx, x, no_columns<const float>(x.rows), w, b, y));
+      FGN_CUDA_CALL(detail::cuda::nn_linear_forward(ctx, x, no_columns<const float>(x.rows), w, b, y, relu));
     return;
   }
   cpu_linear_forward(x, no_columns<const T>(x.rows), w, b, y);
+  if (relu) cpu_relu(y);
 }
 
 template <class T>
@@ -349,17 +361,19 @@ void linear_backward(Context& ctx, MatrixView<const T> x, MatrixView<const T> w,
 
 template <class T>
 void linear2_forward(Context& ctx, MatrixView<const T> a, MatrixView<const T> b, MatrixView<const T> w,
-                     const T* bias, MatrixView<T> y) {
+                     const T* bias, MatrixView<T> y, bool relu) {
   constexpr const char* op = "linear2_forward";
   const bool gpu = use_cuda<T>(ctx, op);
   check_linear2(op, a, b, w);
   expect_output(op, "y", y, a.rows, w.rows);
   if (!y.data) return;
   if (gpu) {
-    if constexpr (std::is_same_v<T, float>) FGN_CUDA_CALL(detail::cuda::nn_linear_forward(ctx, a, b, w, bias, y));
+    if constexpr (std::is_same_v<T, float>)
+      FGN_CUDA_CALL(detail::cuda::nn_linear_forward(ctx, a, b, w, bias, y, relu));
     return;
   }
   cpu_linear_forward(a, b, w, bias, y);
+  if (relu) cpu_relu(y);
 }
 
 template <class T>
@@ -393,7 +407,7 @@ void relu_forward(Context& ctx, MatrixView<const T> x, MatrixView<T> y) {
     if constexpr (std::is_same_v<T, float>) FGN_CUDA_CALL(detail::cuda::nn_relu_forward(ctx, x.data, y.data, x.size()));
     return;
   }
-  cpu_elementwise(x.size(), [&](std::size_t i) { y.data[i] = x.data[i] > T(0) ? x.data[i] : T(0); });
+  cpu_relu(x, y);
 }
 
 template <class T>
@@ -699,11 +713,11 @@ void build_transpose(std::uint32_t num_src, std::uint32_t num_edges, const std::
 // ----- instantiations -------------------------------------------------------------------------------
 
 #define FGN_NN_INSTANTIATE(T)                                                                                        \
-  template void linear_forward<T>(Context&, MatrixView<const T>, MatrixView<const T>, const T*, MatrixView<T>);      \
+  template void linear_forward<T>(Context&, MatrixView<const T>, MatrixView<const T>, const T*, MatrixView<T>, bool);\
   template void linear_backward<T>(Context&, MatrixView<const T>, MatrixView<const T>, MatrixView<const T>,          \
                                    MatrixView<T>, MatrixView<T>, T*);                                               \
   template void linear2_forward<T>(Context&, MatrixView<const T>, MatrixView<const T>, MatrixView<const T>,          \
-                                   const T*, MatrixView<T>);                                                        \
+                                   const T*, MatrixView<T>, bool);                                                  \
   template void linear2_backward<T>(Context&, MatrixView<const T>, MatrixView<const T>, MatrixView<const T>,         \
                                     MatrixView<const T>, MatrixView<T>, MatrixView<T>, MatrixView<T>, T*);          \
   template void relu_forward<T>(Context&, MatrixView<const T>, MatrixView<T>);                                       \

@@ -379,6 +379,50 @@ TEST(NnOps, LinearForwardMatchesNaiveLoop) {
   }
 }
 
+// A dense layer with its ReLU folded in equals the layer followed by relu_forward, to the last bit,
+// for the plain and the two-input layer and every tile shape of the GPU kernel (outputs 3 to 128).
+void expect_relu_folded(Context& ctx) {
+  const u32 n = 1031, ca = 37, cb = 11;
+  for (const u32 out : {3u, 16u, 32u, 64u, 128u}) {
+    SCOPED_TRACE(::testing::Message() << out << " outputs");
+    const u32 in = ca + cb;
+    const std::vector<float> a = cast<float>(random_values(n * ca, 81 + out)), b = cast<float>(random_values(n * cb, 82)),
+                             w = cast<float>(random_values(out * in, 83)), bias = cast<float>(random_values(out, 84));
+    const Buffer<float> a_d = Buffer<float>::from_host(a, ctx.space()), b_d = Buffer<float>::from_host(b, ctx.space()),
+                        w_d = Buffer<float>::from_host(w, ctx.space()), bias_d = Buffer<float>::from_host(bias, ctx.space());
+    Buffer<float> y(std::size_t{n} * out, ctx.space()), y_relu(std::size_t{n} * out, ctx.space());
+    for (const bool two : {false, true}) {
+      const MatrixView<const float> wv{w_d.data(), out, two ? in : ca};
+      std::vector<float> wa;  // the plain layer takes the first ca columns of w as its own matrix
+      Buffer<float> wa_d(ctx.space());
+      if (!two) {
+        for (u32 o = 0; o < out; ++o) wa.insert(wa.end(), w.begin() + o * in, w.begin() + o * in + ca);
+        wa_d = Buffer<float>::from_host(wa, ctx.space());
+      }
+      const MatrixView<const float> wp = two ? wv : MatrixView<const float>{wa_d.data(), out, ca};
+      const MatrixView<const float> av{a_d.data(), n, ca}, bv{b_d.data(), n, cb};
+      const MatrixView<float> yv{y.data(), n, out}, yr{y_relu.data(), n, out};
+      if (two) {
+        linear2_forward<float>(ctx, av, bv, wp, bias_d.data(), yv);
+        linear2_forward<float>(ctx, av, bv, wp, bias_d.data(), yr, true);
+      } else {
+        linear_forward<float>(ctx, av, wp, bias_d.data(), yv);
+        linear_forward<float>(ctx, av, wp, bias_d.data(), yr, true);
+      }
+      relu_forward<float>(ctx, MatrixView<const float>{y.data(), n, out}, yv);
+      ctx.synchronize();
+      const std::vector<float> ref = y.to_host(), got = y_relu.to_host();
+      expect_bitwise(got, ref, two ? "linear2 with relu" : "linear with relu");
+      EXPECT_GT(std::count(got.begin(), got.end(), 0.f), 0) << "no output was clipped";
+    }
+  }
+}
+
+TEST(NnOps, ReluFoldedIntoTheLayerIsTheLayerThenRelu) {
+  Context cpu(Backend::cpu);
+  expect_relu_folded(cpu);
+}
+
 // The two-input layer is the dense layer on [a | b], to the last bit (the same order of summation).
 TEST(NnOps, Linear2MatchesLinearOnConcatenation) {
   Context ctx(Backend::cpu);
@@ -1044,6 +1088,12 @@ TEST(NnOpsCuda, Linear2MatchesCpu) {
       compare_linear(gpu, n, s[0], s[1], s[2], (seed & 4u) == 0u, seed);
     }
   compare_linear(gpu, 100000, 64, 64, 128, true, seed + 3);
+}
+
+TEST(NnOpsCuda, ReluFoldedIntoTheLayerIsTheLayerThenRelu) {
+  FGN_REQUIRE_CUDA();
+  Context gpu(Backend::cuda);
+  expect_relu_folded(gpu);
 }
 
 // Skipped outputs: only db of a two-input layer (its output tiles come second), only the bias gradient,
