@@ -301,8 +301,9 @@ TEST(DistributedFgn, EqualsTheSingleRankSolver) {
 }
 
 // A sink at the column's foot, in the front's way, drains the same particles as in the single-rank
-// run; both solvers. (40 steps: later the collapse amplifies rounding beyond 1e-5 m, with or without
-// a sink.)
+// run; both solvers. (MPS 40 steps, FGN 30: later the collapse amplifies the rounding of the ranks'
+// different summation orders beyond 1e-5 m, with or without a sink; tests/cli/mpi_simulate.sh says
+// how fast.)
 TEST(DistributedSinks, DrainAsTheSingleRankSolvers) {
   const Communicator comm = Communicator::world();
   Scene scene = parse_scene(dam_json, "dam.json");
@@ -326,7 +327,7 @@ TEST(DistributedSinks, DrainAsTheSingleRankSolvers) {
   const nn::FgnModel model = nn::load_model(path);
   FgnSolver single(ctx, scene, initial, model, path);
   DistributedFgnSolver multi(comm, scene, model, path, Backend::cpu, 0, 25);
-  const Gap g = run_both(comm, single, multi, initial, 40);
+  const Gap g = run_both(comm, single, multi, initial, 30);
   EXPECT_GT(multi.last_stats().drained, 0u);
   EXPECT_EQ(multi.last_stats().drained, single.last_stats().drained);
   if (g.root) {
