@@ -89,8 +89,7 @@ int run(int argc, char** argv) {
     std::vector<double> stage;
     for (int pass = 0; pass < 2; ++pass) {
       fgn::Context ctx(backend);
-      std::size_t free0 = 0, total = 0;
-      if (ctx.is_cuda()) fgn::detail::cuda::memory_info(free0, total);
+      const fgn::detail::AllocationPeak held(fgn::MemorySpace::device);  // the solver's device buffers at most
       fgn::FgnSolver solver(ctx, scene, initial, model, model_path.empty() ? "(untrained)" : model_path);
       solver.set_fused_inference(fused);
       solver.enable_timing(pass == 1);
@@ -111,11 +110,7 @@ int run(int argc, char** argv) {
         median_ms = ms[ms.size() / 2];
         pairs /= steps;
         nodes /= steps;
-        if (ctx.is_cuda()) {
-          std::size_t free1 = 0;
-          fgn::detail::cuda::memory_info(free1, total);
-          mib = static_cast<double>(free0 - free1) / (1024.0 * 1024.0);
-        }
+        if (ctx.is_cuda()) mib = static_cast<double>(held.bytes()) / (1024.0 * 1024.0);
       } else {
         const fgn::StageTimer* t = solver.timer();
         for (int k = 0; k < t->num_stages(); ++k) stage.push_back(t->total_ms(k) / static_cast<double>(t->steps()));

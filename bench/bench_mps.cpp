@@ -91,8 +91,7 @@ int run(int argc, char** argv) {
       row.total = initial.size();
       for (int pass = 0; pass < 2; ++pass) {  // pass 0: totals; pass 1: per-stage breakdown
         fgn::Context ctx(backend);
-        std::size_t free0 = 0, total_mem = 0;
-        if (ctx.is_cuda()) fgn::detail::cuda::memory_info(free0, total_mem);
+        const fgn::detail::AllocationPeak held(fgn::MemorySpace::device);  // the solver's device buffers at most
         fgn::MpsSolver solver(ctx, scene, initial);
         solver.enable_timing(pass == 1);
         std::vector<double> ms;
@@ -113,11 +112,7 @@ int run(int argc, char** argv) {
           for (double m : ms) sum += m;
           row.mean_ms = sum / static_cast<double>(ms.size());
           row.cg_iterations = iterations / steps;
-          if (ctx.is_cuda()) {
-            std::size_t free1 = 0;
-            fgn::detail::cuda::memory_info(free1, total_mem);
-            row.memory_mib = static_cast<double>(free0 - free1) / (1024.0 * 1024.0);
-          }
+          if (ctx.is_cuda()) row.memory_mib = static_cast<double>(held.bytes()) / (1024.0 * 1024.0);
         } else {
           const fgn::StageTimer* t = solver.timer();
           for (int k = 0; k < t->num_stages(); ++k) row.stage_ms.push_back(t->total_ms(k) / static_cast<double>(t->steps()));

@@ -36,9 +36,7 @@ TEST(MemoryEstimate, LedgerCountsBuffers) {
 // Peak bytes held in `space` while a solver of `kind` is built and takes three steps.
 std::size_t solver_peak(Backend backend, SolverKind kind, const Scene& s, const HostParticles& p, const nn::FgnModel& m) {
   Context ctx(backend);
-  const MemorySpace space = ctx.space();
-  const std::size_t base = detail::allocation_stats(space).current;
-  detail::reset_allocation_peak(space);
+  const detail::AllocationPeak held(ctx.space());
   if (kind == SolverKind::mps) {
     MpsSolver solver(ctx, s, p);
     for (int k = 0; k < 3; ++k) solver.step();
@@ -47,7 +45,7 @@ std::size_t solver_peak(Backend backend, SolverKind kind, const Scene& s, const 
     for (int k = 0; k < 3; ++k) solver.step();
   }
   ctx.synchronize();
-  return detail::allocation_stats(space).peak - base;
+  return held.bytes();
 }
 
 void expect_estimate_bounds_peak(Backend backend) {

@@ -145,16 +145,11 @@ Scene dam_collapse_scene(std::size_t fluid, std::uint64_t seed) {
   return sc;
 }
 
-DevicePeak::DevicePeak(const Context& ctx) : gpu_(ctx.is_cuda()) {
-  if (!gpu_) return;
-  base_ = detail::allocation_stats(MemorySpace::device).current;
-  detail::reset_allocation_peak(MemorySpace::device);
+DevicePeak::DevicePeak(const Context& ctx) {
+  if (ctx.is_cuda()) peak_.emplace(MemorySpace::device);
 }
 
-double DevicePeak::mib() const {
-  if (!gpu_) return 0.0;
-  return static_cast<double>(detail::allocation_stats(MemorySpace::device).peak - base_) / (1024.0 * 1024.0);
-}
+double DevicePeak::mib() const { return peak_ ? static_cast<double>(peak_->bytes()) / (1024.0 * 1024.0) : 0.0; }
 
 std::string fmt(double v, int significant) {
   if (!std::isfinite(v)) return std::isnan(v) ? "—" : (v > 0 ? "∞" : "−∞");

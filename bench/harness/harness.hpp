@@ -21,6 +21,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -28,6 +29,7 @@
 
 #include "fgn/backend.hpp"
 #include "fgn/context.hpp"
+#include "fgn/detail/runtime.hpp"
 #include "fgn/nn/model.hpp"
 #include "fgn/scene.hpp"
 #include "fgn/timer.hpp"
@@ -159,8 +161,7 @@ class DevicePeak {
   double mib() const;
 
  private:
-  bool gpu_;
-  std::size_t base_ = 0;
+  std::optional<detail::AllocationPeak> peak_;  // on the GPU
 };
 
 // Formatting of table cells.

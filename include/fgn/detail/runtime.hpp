@@ -23,6 +23,20 @@ struct AllocationStats {
 };
 AllocationStats allocation_stats(MemorySpace space);
 void reset_allocation_peak(MemorySpace space);
+// The most bytes held in one space at once since this object was made, above what was held then (it
+// resets the space's peak): what the buffers made meanwhile needed, whatever an allocator's pool
+// keeps back from earlier ones.
+class AllocationPeak {
+ public:
+  explicit AllocationPeak(MemorySpace space) : space_(space), base_(allocation_stats(space).current) {
+    reset_allocation_peak(space);
+  }
+  std::size_t bytes() const { return allocation_stats(space_).peak - base_; }
+
+ private:
+  MemorySpace space_;
+  std::size_t base_;
+};
 // Copies bytes between any two spaces. With a stream, the copy is enqueued on it (asynchronous where
 // the runtime allows); without one (nullptr), the call returns when the copy is done.
 void copy_bytes(void* dst, MemorySpace dst_space, const void* src, MemorySpace src_space, std::size_t bytes,
