@@ -18,8 +18,9 @@ namespace {
 //   its cache, every layer's activations held), measured on the CPU backend running that path. On
 //   an H100 the device peaks of the water fall, the bunny and test scene 0 are 311, 70.8 and 96.4 MB
 //   (fit 287, 82.4 and 95.4 MB; 2026-12-21). Building the inference graphs without their transposes
-//   and graph 2 from the number density's list took 7–9 % off the FGN peaks since (H200: 30k 366 →
-//   340 MiB, 1M 9094 → 8268 MiB); the coefficients are kept, now a little above the peak.
+//   and graph 2 from the number density's list took 7–9 % off the FGN device memory since (H200,
+//   the drop in free memory over a run: 30k 366 → 340 MiB, 1M 9094 → 8268 MiB); the coefficients
+//   are kept, now a little above the peak.
 struct Coefficients {
   double per_particle, per_fluid;  // bytes
 };
