@@ -176,8 +176,8 @@ int run_nets(const NetsOptions& o) {
     csv = open_output(o.out, "the per-frame errors");
     std::fprintf(csv.get(), "net,scene,frame,rows,loss,nmae,relative_l1,rmse,tolerance,label_tolerance\n");
   }
-  std::printf("| net | frames | loss (standardised) | normalised MAE (eq. 31) | relative L1 (pooled) | RMSE | relative tolerance "
-              "(eq. 32) | MPS label's tolerance |\n|---|---|---|---|---|---|---|---|\n");
+  std::printf("| net | frames | loss (standardised) | normalised MAE (eq. 31), mean ± sd (median) | relative L1 (pooled) | RMSE | "
+              "relative tolerance (eq. 32), mean ± sd (median) | MPS label's tolerance |\n|---|---|---|---|---|---|---|---|\n");
   for (nn::NetRole role : roles) {
     FGN_EXPECTS(model.has(role), o.model, " holds no ", nn::to_string(role), " network");
     const auto errs = evaluate_network(ctx, data, model.net(role), model.l0, o.first, o.last, o.frames_per_scene);
@@ -191,8 +191,20 @@ int run_nets(const NetsOptions& o) {
       const double m = s / n;
       return std::pair<double, double>{m, std::sqrt(std::max(0.0, q / n - m * m))};
     };
+    // The median beside the mean: a frame near rest has little |label| to divide by, and a few such
+    // frames can carry the mean of the normalised figures.
+    auto median = [&](auto get) {
+      std::vector<double> v;
+      for (const auto& e : errs) v.push_back(get(e));
+      if (v.empty()) return 0.0;
+      std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+      const double hi = v[v.size() / 2];
+      if (v.size() % 2 == 1) return hi;
+      return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2)));
+    };
     const auto loss = mean_sd([](const NetFrameError& e) { return e.loss; });
     const auto nmae = mean_sd([](const NetFrameError& e) { return e.nmae; });
+    const double nmae_median = median([](const NetFrameError& e) { return e.nmae; });
     // Relative L1 pooled over the frames (frames at rest have almost no label to divide by).
     double err_sum = 0, label_sum = 0;
     for (const auto& e : errs) {
@@ -206,11 +218,13 @@ int run_nets(const NetsOptions& o) {
     const bool prs = role == nn::NetRole::pressure;
     char tol_s[64] = "", ltol_s[64] = "";
     if (prs) {
-      std::snprintf(tol_s, sizeof tol_s, "%.2f%% ± %.2f%%", 100 * tol.first, 100 * tol.second);
+      std::snprintf(tol_s, sizeof tol_s, "%.2f%% ± %.2f%% (median %.2f%%)", 100 * tol.first, 100 * tol.second,
+                    100 * median([](const NetFrameError& e) { return e.tolerance; }));
       std::snprintf(ltol_s, sizeof ltol_s, "%.2f%%", 100 * ltol.first);
     }
-    std::printf("| %s | %zu | %.4g | %.2f%% ± %.2f%% | %.2f%% | %.4g | %s | %s |\n", nn::to_string(role), errs.size(),
-                loss.first, 100 * nmae.first, 100 * nmae.second, 100 * l1, rmse.first, tol_s, ltol_s);
+    std::printf("| %s | %zu | %.4g | %.2f%% ± %.2f%% (median %.2f%%) | %.2f%% | %.4g | %s | %s |\n", nn::to_string(role),
+                errs.size(), loss.first, 100 * nmae.first, 100 * nmae.second, 100 * nmae_median, 100 * l1, rmse.first,
+                tol_s, ltol_s);
     std::fflush(stdout);
     if (csv)
       for (const auto& e : errs)
