@@ -51,6 +51,7 @@ struct SimulateOptions {
   double cg_tolerance = -1;
   int cg_max_iterations = -1;
   bool overwrite = false, quiet = false, timing = false, compress = false, guard = false;
+  bool fused = false;  // FGN on the GPU: the fused inference kernels
 };
 
 std::string default_output(const Scene& scene) {
@@ -176,7 +177,7 @@ struct FgnRunner : SolverRunner<FgnSolver> {
     d << s.last_stats().collision_pairs << " close pairs";
     return d.str();
   }
-  std::string summary() const override { return "FGN"; }
+  std::string summary() const override { return s.fused_inference() ? "FGN, fused inference" : "FGN"; }
 };
 
 std::string read_text(const std::string& path) {
@@ -452,6 +453,8 @@ int run_simulation(const SimulateOptions& o) {
   const std::string out = resuming ? o.resume : o.out.empty() ? default_output(scene) : o.out;
   const std::string log_path = o.log.empty() ? default_log(out) : o.log;
   const std::string ckpt_path = checkpoint_path(out);
+  FGN_EXPECTS(!o.fused || solver == "fgn", "--fused is an option of the FGN solver (--solver fgn), not of ", solver);
+  FGN_EXPECTS(!o.fused || comm.size() == 1, "--fused is not available for runs over several MPI ranks");
   std::string model_path;
   if (solver == "fgn") {
     model_path = !o.model.empty() ? o.model : !scene.solver.fgn.model.empty() ? scene.solver.fgn.model : default_model();
@@ -514,6 +517,14 @@ int run_simulation(const SimulateOptions& o) {
       run = std::make_unique<FgnRunner>(o.timing, o.guard, ctx, scene, resumed.state, model, model_path);
     else
       run = std::make_unique<FgnRunner>(o.timing, o.guard, ctx, scene, initial, model, model_path);
+    if (o.fused) {
+      FgnSolver& fgn = static_cast<FgnRunner&>(*run).s;
+      fgn.set_fused_inference(true);
+      if (!fgn.fused_inference() && !o.quiet)
+        std::fprintf(stderr, "fgn simulate: --fused: %s\n",
+                     ctx.is_cuda() ? "the model's networks have no fused kernels; they run layer by layer"
+                                   : "the fused kernels are the GPU's; the CPU streams its node networks anyway");
+    }
   } else if (resuming) {
     run = std::make_unique<MpsRunner>(o.timing, o.guard, ctx, scene, resumed.state);
   } else {
@@ -677,6 +688,9 @@ void add_simulate_command(CLI::App& app) {
   cmd->add_flag("--timing", opts->timing, "Report the time per step of each stage");
   cmd->add_flag("--guard", opts->guard,
                 "Slow particles faster than solver.max_speed to it (reported) instead of stopping the run");
+  cmd->add_flag("--fused", opts->fused,
+                "FGN on the GPU: run the node networks through the fused kernels, which hold about half the device "
+                "memory of the layer-by-layer inference and take 5-10 % longer on an H100");
   cmd->add_flag("-q,--quiet", opts->quiet, "No progress output");
   cmd->callback([opts] {
     const int rc = run_simulation(*opts);

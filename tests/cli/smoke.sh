@@ -110,6 +110,11 @@ grep -q "| small_tank_single_particle | FGN | 2 | 5 |" stress/stress.md || fail 
 expect_error "missing.json" "$fgn" simulate missing.json --backend cpu -o bad.h5
 expect_error "nosuch" "$fgn" simulate tank.json --nosuch --backend cpu -o bad.h5
 expect_error "backend" "$fgn" simulate tank.json --backend gpu -o bad.h5
+expect_error "of the FGN solver" "$fgn" simulate tank.json --solver mps --fused --backend cpu -o bad.h5
+# --fused on the CPU says that it does not apply there and runs layer by layer.
+"$fgn" simulate tank.json --solver fgn --model model.h5 --steps 3 --fused --backend cpu -o fused.h5 --overwrite \
+  2> fused_err.txt > /dev/null || fail "simulate --fused on the CPU failed: $(cat fused_err.txt)"
+grep -q -- "--fused: the fused kernels are the GPU's" fused_err.txt || fail "simulate --fused on the CPU said nothing of it"
 sed 's/"l0": 0.05/"l0": -0.05/' tank.json > bad_l0.json
 expect_error "physics.l0" "$fgn" simulate bad_l0.json --backend cpu -o bad.h5
 sed 's/"steps": 30/"stepz": 30/' tank.json > bad_key.json
