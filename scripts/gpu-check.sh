@@ -58,7 +58,7 @@ bench_fgn_models() {  # bench_fgn_models STEPS WARMUP TIMEOUT_S
 step configure 120 "$work/build.log" cmake -S . -B build-gpu -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_CUDA_ARCHITECTURES="$arch" || { tail -30 "$work/build.log"; exit 1; }
 targets=()
-[ "$stages" = quick ] && targets=(--target fgn_tests fgn_bench_fgn fgn_bench_neighbor_search)
+[ "$stages" = quick ] && targets=(--target fgn fgn_tests fgn_test_trajectory_compare fgn_bench_fgn fgn_bench_neighbor_search)
 step build 400 "$work/build.log" cmake --build build-gpu -j"$(nproc)" "${targets[@]}" || { grep -E 'error|FAILED' "$work/build.log" | head -30; exit 1; }
 fgn=build-gpu/fgn
 
@@ -83,7 +83,7 @@ fi
 
 if has quick; then
   # The few minutes' check: the CUDA tests of the main test binary, the FGN step (paper architecture
-  # and both shipped models) at 30k and 1M fluid, and the neighbour search.
+  # and both shipped models) at 30k and 1M fluid, the neighbour search, and fgn simulate --fused.
   cuda_unit_tests 150
   step bench_fgn 60 "$work/bench.txt" build-gpu/bench/fgn_bench_fgn --backend cuda --fused --steps 30 --warmup 5 \
     --scenes scenes/dam_collapse_30k.json,scenes/dam_collapse_1m.json
@@ -92,6 +92,15 @@ if has quick; then
   step bench_neighbor 60 "$work/bench.txt" build-gpu/bench/fgn_bench_neighbor_search --benchmark_filter=Cuda \
     --benchmark_min_time=0.1
   grep -E '^BM_' "$work/bench.txt" | awk '{print $1, $2, $3}' | tee -a "$summary"
+  # fgn simulate --fused against the layer-by-layer run of the same scene: the same trajectory up to
+  # the rounding of the two inferences' summation orders, which 40 steps of the collapse amplify.
+  for mode in plain fused; do
+    flag=(); [ $mode = fused ] && flag=(--fused)
+    step "simulate_$mode" 60 "$work/tests.log" "$fgn" simulate scenes/dam_collapse_4k.json --solver fgn "${flag[@]}" \
+      --steps 40 --every 20 --backend cuda -o "$work/simulate_$mode.h5" --overwrite --quiet
+  done
+  step simulate_fused_vs_plain 30 "$work/tests.log" build-gpu/tests/fgn_test_trajectory_compare --by-id 1e-3 \
+    "$work/simulate_fused.h5" "$work/simulate_plain.h5"
 fi
 
 if has sanitize && command -v compute-sanitizer >/dev/null; then
