@@ -110,7 +110,7 @@ int run(int argc, char** argv) {
         median_ms = ms[ms.size() / 2];
         pairs /= steps;
         nodes /= steps;
-        if (ctx.is_cuda()) mib = static_cast<double>(held.bytes()) / (1024.0 * 1024.0);
+        mib = held.mib();
       } else {
         const fgn::StageTimer* t = solver.timer();
         for (int k = 0; k < t->num_stages(); ++k) stage.push_back(t->total_ms(k) / static_cast<double>(t->steps()));

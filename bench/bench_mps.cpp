@@ -112,7 +112,7 @@ int run(int argc, char** argv) {
           for (double m : ms) sum += m;
           row.mean_ms = sum / static_cast<double>(ms.size());
           row.cg_iterations = iterations / steps;
-          if (ctx.is_cuda()) row.memory_mib = static_cast<double>(held.bytes()) / (1024.0 * 1024.0);
+          row.memory_mib = held.mib();
         } else {
           const fgn::StageTimer* t = solver.timer();
           for (int k = 0; k < t->num_stages(); ++k) row.stage_ms.push_back(t->total_ms(k) / static_cast<double>(t->steps()));

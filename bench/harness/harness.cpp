@@ -145,12 +145,6 @@ Scene dam_collapse_scene(std::size_t fluid, std::uint64_t seed) {
   return sc;
 }
 
-DevicePeak::DevicePeak(const Context& ctx) {
-  if (ctx.is_cuda()) peak_.emplace(MemorySpace::device);
-}
-
-double DevicePeak::mib() const { return peak_ ? static_cast<double>(peak_->bytes()) / (1024.0 * 1024.0) : 0.0; }
-
 std::string fmt(double v, int significant) {
   if (!std::isfinite(v)) return std::isnan(v) ? "—" : (v > 0 ? "∞" : "−∞");
   if (v == 0) return "0";

@@ -21,7 +21,6 @@
 #include <cstddef>
 #include <cstdint>
 #include <functional>
-#include <optional>
 #include <string>
 #include <vector>
 
@@ -150,19 +149,6 @@ struct AccuracyCandidate {
 std::vector<AccuracyCandidate> accuracy_candidates(bool quick);
 // The accuracy suite on the given candidates (run_accuracy(o) is this with accuracy_candidates(o.quick)).
 SuiteResult run_accuracy(const Options& options, const std::vector<AccuracyCandidate>& candidates);
-
-// The device memory a solver's buffers hold at most: the allocation ledger's peak
-// (detail::allocation_stats) from construction on, above what was held then, in MiB; 0 on the CPU.
-// Unlike the device's free memory, it does not depend on what the allocator's pool keeps back from
-// earlier solvers.
-class DevicePeak {
- public:
-  explicit DevicePeak(const Context& ctx);  // resets the ledger's peak
-  double mib() const;
-
- private:
-  std::optional<detail::AllocationPeak> peak_;  // on the GPU
-};
 
 // Formatting of table cells.
 std::string fmt(double v, int significant = 3);   // 3 significant digits, no exponent for 1e-3 … 1e6

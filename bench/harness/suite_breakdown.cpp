@@ -41,7 +41,7 @@ SuiteResult run_breakdown(const Options& o) {
   for (const bool fused : {false, true}) {
     if (fused && !ctx.is_cuda()) continue;
     log(fused ? "FGN (fused inference)" : "FGN");
-    const DevicePeak memory(ctx);
+    const detail::AllocationPeak memory(MemorySpace::device);  // the solver's device buffers at most
     FgnSolver solver(ctx, scene, initial, model, model_desc);
     solver.set_fused_inference(fused);
     Variant v{fused ? "FGN, fused inference" : "FGN", {}, 0};
@@ -62,7 +62,7 @@ SuiteResult run_breakdown(const Options& o) {
     sc.solver.mps.cg_tolerance = s.tol;
     sc.solver.mps.cg_relative = s.relative;
     sc.solver.mps.cg_max_iterations = s.cap;
-    const DevicePeak memory(ctx);
+    const detail::AllocationPeak memory(MemorySpace::device);  // the solver's device buffers at most
     MpsSolver solver(ctx, sc, initial);
     double iterations = 0;
     Variant v{s.label, {}, 0};

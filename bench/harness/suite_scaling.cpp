@@ -97,7 +97,7 @@ SuiteResult run_scaling(const Options& o) {
       try {
         for (int c = 0; c < col_count; ++c) {
           if (c == col_fgn_fused && !gpu) continue;
-          const DevicePeak memory(ctx);
+          const detail::AllocationPeak memory(MemorySpace::device);  // the solver's device buffers at most
           StepTiming t;
           if (c == col_fgn || c == col_fgn_fused) {
             FgnSolver solver(ctx, scene, initial, model, model_desc);

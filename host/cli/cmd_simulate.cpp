@@ -513,18 +513,16 @@ int run_simulation(const SimulateOptions& o) {
   std::unique_ptr<Runner> run;
   if (solver == "fgn") {
     const nn::FgnModel model = nn::load_model(model_path);
-    if (resuming)
-      run = std::make_unique<FgnRunner>(o.timing, o.guard, ctx, scene, resumed.state, model, model_path);
-    else
-      run = std::make_unique<FgnRunner>(o.timing, o.guard, ctx, scene, initial, model, model_path);
+    auto fgn = resuming ? std::make_unique<FgnRunner>(o.timing, o.guard, ctx, scene, resumed.state, model, model_path)
+                        : std::make_unique<FgnRunner>(o.timing, o.guard, ctx, scene, initial, model, model_path);
     if (o.fused) {
-      FgnSolver& fgn = static_cast<FgnRunner&>(*run).s;
-      fgn.set_fused_inference(true);
-      if (!fgn.fused_inference() && !o.quiet)
+      fgn->s.set_fused_inference(true);
+      if (!fgn->s.fused_inference() && !o.quiet)
         std::fprintf(stderr, "fgn simulate: --fused: %s\n",
                      ctx.is_cuda() ? "the model's networks have no fused kernels; they run layer by layer"
                                    : "the fused kernels are the GPU's; the CPU streams its node networks anyway");
     }
+    run = std::move(fgn);
   } else if (resuming) {
     run = std::make_unique<MpsRunner>(o.timing, o.guard, ctx, scene, resumed.state);
   } else {

@@ -25,13 +25,14 @@ AllocationStats allocation_stats(MemorySpace space);
 void reset_allocation_peak(MemorySpace space);
 // The most bytes held in one space at once since this object was made, above what was held then (it
 // resets the space's peak): what the buffers made meanwhile needed, whatever an allocator's pool
-// keeps back from earlier ones.
+// keeps back from earlier ones. In the device space a run on the CPU backend holds nothing: 0.
 class AllocationPeak {
  public:
   explicit AllocationPeak(MemorySpace space) : space_(space), base_(allocation_stats(space).current) {
     reset_allocation_peak(space);
   }
   std::size_t bytes() const { return allocation_stats(space_).peak - base_; }
+  double mib() const { return static_cast<double>(bytes()) / (1024.0 * 1024.0); }
 
  private:
   MemorySpace space_;
