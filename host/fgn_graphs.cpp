@@ -6,16 +6,16 @@
 #include "fgn/error.hpp"
 #include "fgn/nn/ops.hpp"
 
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::MarkUsedOp)
+FGN_DECLARE_CUDA_FOR_ENTRIES(fgn::detail::graph::MarkUsedOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::AdvectionNodesOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::AdvectionEdgesOp)
+FGN_DECLARE_CUDA_FOR_ENTRIES(fgn::detail::graph::AdvectionEdgesOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::FillOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::IotaOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::ClosePairsOp)
+FGN_DECLARE_CUDA_FILTER_ROWS(fgn::detail::graph::ClosePairsOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::CarriedNodesOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::FlagToCountOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::NodeEdgesOp)
-FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::graph::CarriedPairsOp)
+FGN_DECLARE_CUDA_FOR_ENTRIES(fgn::detail::graph::NodeEdgesOp)
+FGN_DECLARE_CUDA_FILTER_ROWS(fgn::detail::graph::CarriedPairsOp)
 
 namespace fgn {
 
@@ -90,7 +90,7 @@ void GraphBuilder::build_advection(Context& ctx, Span<const Vec3> x, std::uint32
   used_.resize(std::max<std::uint32_t>(nb, 1));
   slot_.resize(std::max<std::uint32_t>(nb, 1));
   used_.fill_zero(ctx.stream());
-  detail::parallel_for(ctx, nf, g::MarkUsedOp{list_.offsets().data(), list_.indices().data(), nb, used_.data()});
+  detail::parallel_for_entries(ctx, nf, list_.offsets().data(), g::MarkUsedOp{list_.indices().data(), nb, used_.data()});
   const std::uint32_t used = detail::exclusive_scan(ctx, used_.data(), slot_.data(), nb);
   out.num_centres = nf;
   out.num_nodes = nf + used;
@@ -105,10 +105,10 @@ void GraphBuilder::build_advection(Context& ctx, Span<const Vec3> x, std::uint32
   out.dst.resize(out.num_edges);
   out.weight.resize(out.num_edges);
   out.distance.resize(out.num_edges);
-  detail::parallel_for(ctx, nf,
-                       g::AdvectionEdgesOp{list_.offsets().data(), list_.indices().data(), slot_.data(), x.data(), nb,
-                                           nf, cutoff, out.src.data(), out.dst.data(), out.weight.data(),
-                                           out.distance.data()});
+  detail::parallel_for_entries(ctx, nf, list_.offsets().data(),
+                               g::AdvectionEdgesOp{list_.indices().data(), slot_.data(), x.data(), nb, nf, cutoff,
+                                                   out.src.data(), out.dst.data(), out.weight.data(),
+                                                   out.distance.data()});
   finish_transpose(ctx, out);
 }
 
@@ -116,9 +116,9 @@ void GraphBuilder::build_collision(Context& ctx, const NodeGraph& g1, Span<const
                                    Span<const ParticleKind> kind, float cutoff, NodeGraph& out) {
   const std::uint32_t rows = g1.num_centres;
   counts_.resize(std::size_t{rows} + 1);
-  g::ClosePairsOp op{g1.offsets.data(), g1.src.data(), g1.node_particle.data(), x.data(), kind.data(),
-                     cutoff * cutoff,   counts_.data(), nullptr,             nullptr,  nullptr,     nullptr};
-  detail::parallel_for(ctx, rows, op);
+  g::ClosePairsOp op{g1.src.data(), g1.node_particle.data(), x.data(), kind.data(), cutoff * cutoff,
+                     nullptr,        nullptr,                nullptr};
+  detail::count_kept(ctx, rows, g1.offsets.data(), op, counts_.data());
   out.num_nodes = g1.num_nodes;
   out.num_centres = g1.num_centres;
   out.offsets.resize(std::size_t{out.num_nodes} + 1);
@@ -130,12 +130,10 @@ void GraphBuilder::build_collision(Context& ctx, const NodeGraph& g1, Span<const
   out.distance.resize(total);
   out.weight.resize(total);
   out.weight.fill_zero(ctx.stream());  // the edge network does not weigh its edges
-  op.counts = nullptr;
-  op.offsets_out = out.offsets.data();
   op.src_out = out.src.data();
   op.dst_out = out.dst.data();
   op.distance_out = out.distance.data();
-  detail::parallel_for(ctx, rows, op);
+  detail::compact_kept(ctx, rows, g1.offsets.data(), op, out.offsets.data());
   out.node_particle.resize(out.num_nodes);
   copy_device(ctx, out.node_particle.data(), g1.node_particle.data(), out.num_nodes);
   finish_transpose(ctx, out);
@@ -169,9 +167,9 @@ void GraphBuilder::build_pressure(Context& ctx, Span<const Vec3> x, Span<const s
   out.dst.resize(out.num_edges);
   out.weight.resize(out.num_edges);
   out.distance.resize(out.num_edges);
-  detail::parallel_for(ctx, m,
-                       g::NodeEdgesOp{list_.offsets().data(), list_.indices().data(), node_x_.data(), cutoff,
-                                      out.src.data(), out.dst.data(), out.weight.data(), out.distance.data()});
+  detail::parallel_for_entries(ctx, m, list_.offsets().data(),
+                               g::NodeEdgesOp{list_.indices().data(), node_x_.data(), cutoff, out.src.data(),
+                                              out.dst.data(), out.weight.data(), out.distance.data()});
   finish_transpose(ctx, out);
 }
 
@@ -185,9 +183,9 @@ void GraphBuilder::build_pressure(Context& ctx, Span<const Vec3> x, Span<const s
   const std::uint32_t m = out.num_nodes;
   const auto n = static_cast<std::uint32_t>(x.size());
   counts_.resize(std::size_t{m} + 1);
-  g::CarriedPairsOp op{list.offsets().data(), list.indices().data(), carry.data(), slot_.data(), x.data(), first, cutoff,
-                       counts_.data(), nullptr, nullptr, nullptr, nullptr, nullptr};
-  detail::parallel_for(ctx, n, op);
+  g::CarriedPairsOp op{list.indices().data(), carry.data(), slot_.data(), x.data(), first, cutoff,
+                       nullptr,               nullptr,      nullptr,      nullptr};
+  detail::count_kept(ctx, n, list.offsets().data(), op, counts_.data());
   out.offsets.resize(std::size_t{m} + 1);
   out.num_edges = detail::exclusive_scan(ctx, counts_.data(), out.offsets.data(), m);
   detail::parallel_for(ctx, 1, g::FillOp{out.num_edges, out.offsets.data() + m});
@@ -195,13 +193,11 @@ void GraphBuilder::build_pressure(Context& ctx, Span<const Vec3> x, Span<const s
   out.dst.resize(out.num_edges);
   out.weight.resize(out.num_edges);
   out.distance.resize(out.num_edges);
-  op.counts = nullptr;
-  op.offsets_out = out.offsets.data();
   op.src = out.src.data();
   op.dst = out.dst.data();
   op.weight = out.weight.data();
   op.distance = out.distance.data();
-  detail::parallel_for(ctx, n, op);
+  detail::compact_kept(ctx, n, list.offsets().data(), op, out.offsets.data());
   finish_transpose(ctx, out);
 }
 

@@ -2,9 +2,19 @@
 // `operator()(std::uint32_t i) const`) over [0, n) as an OpenMP loop on the CPU or as a CUDA kernel
 // (one thread per index) on the GPU. Formulas are written once, as such operations.
 //
+// Loops over the entries of compressed sparse rows (row r holds entries offsets[r] .. offsets[r+1]),
+// on the GPU a warp per row with its lanes on consecutive entries (so the entries are read and
+// written coalesced), on the CPU a row per iteration:
+//  - parallel_for_entries: op(r, e) for every entry e of every row r;
+//  - count_kept / compact_kept, a filter in two passes: counts[op.out_row(r)] = the number of
+//    entries e of row r with op.keep(r, e, aux); then op.emit(r, e, w, aux) for each of them, with
+//    w = out_offsets[op.out_row(r)] + its rank among the row's kept entries (entry order). Rows whose
+//    out_row is no_index are skipped. aux is a float that keep hands to emit.
+//
 // A CUDA launch of an operation type needs its launcher instantiated in a .cu file:
 //   declare where parallel_for is called:  FGN_DECLARE_CUDA_FOR_EACH(MyOp)
 //   define in cuda/<module>_cuda.cu:       FGN_DEFINE_CUDA_FOR_EACH(MyOp)  (after cuda/parallel_cuda.cuh)
+// (FGN_DECLARE/DEFINE_CUDA_FOR_ENTRIES for parallel_for_entries, _FILTER_ROWS for the filter.)
 #pragma once
 
 #include <cstddef>
@@ -22,6 +32,10 @@ template <class Op>
 struct Max;
 template <class Op>
 struct Count;
+template <class Op>
+struct ForEntries;
+template <class Op>
+struct FilterRows;
 }  // namespace fgn::detail::cuda
 
 #define FGN_DECLARE_CUDA_FOR_EACH(Op)                               \
@@ -30,6 +44,24 @@ struct Count;
   struct ForEach<Op> {                                              \
     static void run(Context& ctx, std::uint32_t n, const Op& op);   \
   };                                                                \
+  }
+
+#define FGN_DECLARE_CUDA_FOR_ENTRIES(Op)                                                             \
+  namespace fgn::detail::cuda {                                                                     \
+  template <>                                                                                       \
+  struct ForEntries<Op> {                                                                           \
+    static void run(Context& ctx, std::uint32_t rows, const std::uint32_t* offsets, const Op& op);  \
+  };                                                                                                \
+  }
+#define FGN_DECLARE_CUDA_FILTER_ROWS(Op)                                                                  \
+  namespace fgn::detail::cuda {                                                                          \
+  template <>                                                                                            \
+  struct FilterRows<Op> {                                                                                \
+    static void count(Context& ctx, std::uint32_t rows, const std::uint32_t* offsets, const Op& op,      \
+                      std::uint32_t* counts);                                                            \
+    static void compact(Context& ctx, std::uint32_t rows, const std::uint32_t* offsets, const Op& op,    \
+                        const std::uint32_t* out_offsets);                                               \
+  };                                                                                                     \
   }
 
 // Reductions: an operation whose operator()(i) returns a value; parallel_max takes the largest of
@@ -94,6 +126,57 @@ void parallel_for(Context& ctx, std::size_t n, const Op& op) {
   } else {
     parallel_for_cpu(n, op);
   }
+}
+
+template <class Op>
+void parallel_for_entries(Context& ctx, std::size_t rows, const std::uint32_t* offsets, const Op& op) {
+  if (rows == 0) return;
+  if (ctx.is_cuda()) {
+    FGN_CUDA_CALL(cuda::ForEntries<Op>::run(ctx, static_cast<std::uint32_t>(rows), offsets, op));
+    return;
+  }
+  parallel_for_cpu(rows, [&](std::uint32_t r) {
+    for (std::uint32_t e = offsets[r]; e < offsets[r + 1]; ++e) op(r, e);
+  });
+}
+
+// The CPU filter: one pass per row, counting (fill false) or emitting (fill true).
+template <bool Fill, class Op>
+void filter_rows_cpu(std::size_t rows, const std::uint32_t* offsets, const Op& op, std::uint32_t* counts,
+                     const std::uint32_t* out_offsets) {
+  parallel_for_cpu(rows, [&](std::uint32_t r) {
+    const std::uint32_t o = op.out_row(r);
+    if (o == 0xFFFFFFFFu) return;  // no_index: a skipped row
+    std::uint32_t w = Fill ? out_offsets[o] : 0u;
+    for (std::uint32_t e = offsets[r]; e < offsets[r + 1]; ++e) {
+      float aux = 0.f;
+      if (!op.keep(r, e, aux)) continue;
+      if (Fill) op.emit(r, e, w, aux);
+      ++w;
+    }
+    if (!Fill) counts[o] = w;
+  });
+}
+
+template <class Op>
+void count_kept(Context& ctx, std::size_t rows, const std::uint32_t* offsets, const Op& op, std::uint32_t* counts) {
+  if (rows == 0) return;
+  if (ctx.is_cuda()) {
+    FGN_CUDA_CALL(cuda::FilterRows<Op>::count(ctx, static_cast<std::uint32_t>(rows), offsets, op, counts));
+    return;
+  }
+  filter_rows_cpu<false>(rows, offsets, op, counts, nullptr);
+}
+
+template <class Op>
+void compact_kept(Context& ctx, std::size_t rows, const std::uint32_t* offsets, const Op& op,
+                  const std::uint32_t* out_offsets) {
+  if (rows == 0) return;
+  if (ctx.is_cuda()) {
+    FGN_CUDA_CALL(cuda::FilterRows<Op>::compact(ctx, static_cast<std::uint32_t>(rows), offsets, op, out_offsets));
+    return;
+  }
+  filter_rows_cpu<true>(rows, offsets, op, nullptr, out_offsets);
 }
 
 }  // namespace fgn::detail
