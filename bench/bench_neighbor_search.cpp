@@ -1,5 +1,5 @@
-// Neighbour search per step on a cubic lattice at radius 2.1 l0: binning (cell keys, sort, cell
-// starts) and the CSR list (on the GPU in one pass, or in three: count, scan, fill; large query sets
+// Neighbour search per step on a cubic lattice at radius 2.1 l0: binning (cell keys, sort by
+// counting or by radix sort, cell starts) and the CSR list (on the GPU in one pass, or in three: count, scan, fill; large query sets
 // always in three, a thread per query: detail::thread_walk_min_queries). Each timed
 // iteration ends with the list complete on the device (find_neighbors synchronises), so wall-clock
 // time is the cost a solver step pays.
@@ -48,13 +48,16 @@ void timed_loop(benchmark::State& state, Context& ctx, F&& f) {
   }
 }
 
-void run(benchmark::State& state, Backend backend, int what, bool single_pass = true) {
+using Sort = CellGrid::GpuSort;
+
+void run(benchmark::State& state, Backend backend, int what, bool single_pass = true, Sort sort = Sort::counting) {
   if (!backend_usable(backend)) {
     state.SkipWithError("no usable CUDA GPU");
     return;
   }
   Setup s(backend, static_cast<std::size_t>(state.range(0)));
   s.list.set_single_pass(single_pass);
+  s.grid.set_gpu_sort(sort);
   auto bin = [&] { s.grid.bin_async(s.ctx, s.points.view(), 0); };
   auto list = [&] { find_neighbors(s.ctx, {s.points.view(), 0}, radius, {&s.grid}, s.list); };
   if (what == 0) {
@@ -77,13 +80,14 @@ void run(benchmark::State& state, Backend backend, int what, bool single_pass = 
 }
 
 // The rebuild captured once as a CUDA graph and replayed each step (positions change, sizes do not).
-void rebuild_graph(benchmark::State& state, bool single_pass) {
+void rebuild_graph(benchmark::State& state, bool single_pass, Sort sort = Sort::counting) {
   if (!backend_usable(Backend::cuda)) {
     state.SkipWithError("no usable CUDA GPU");
     return;
   }
   Setup s(Backend::cuda, static_cast<std::size_t>(state.range(0)));
   s.list.set_single_pass(single_pass);
+  s.grid.set_gpu_sort(sort);
   auto enqueue = [&] {
     s.grid.bin_async(s.ctx, s.points.view(), 0);
     find_neighbors_async(s.ctx, {s.points.view(), 0}, radius, {&s.grid}, s.list);
@@ -98,14 +102,17 @@ void rebuild_graph(benchmark::State& state, bool single_pass) {
       benchmark::Counter(static_cast<double>(s.n), benchmark::Counter::kIsIterationInvariantRate);
 }
 
-// The GPU list is built in one pass (the default) or, for comparison, in three (ThreePass).
+// The GPU list is built in one pass (the default) or, for comparison, in three (ThreePass); the
+// points are sorted by cell by counting (the default) or, for comparison, by radix sort (Radix).
 void BM_RebuildCudaGraph(benchmark::State& s) { rebuild_graph(s, true); }
+void BM_RebuildCudaGraphRadix(benchmark::State& s) { rebuild_graph(s, true, Sort::radix); }
 void BM_RebuildCudaGraphThreePass(benchmark::State& s) { rebuild_graph(s, false); }
 void BM_RebuildCpu(benchmark::State& s) { run(s, Backend::cpu, 0); }
 void BM_RebuildCuda(benchmark::State& s) { run(s, Backend::cuda, 0); }
 void BM_RebuildCudaThreePass(benchmark::State& s) { run(s, Backend::cuda, 0, false); }
 void BM_BinCpu(benchmark::State& s) { run(s, Backend::cpu, 1); }
 void BM_BinCuda(benchmark::State& s) { run(s, Backend::cuda, 1); }
+void BM_BinCudaRadix(benchmark::State& s) { run(s, Backend::cuda, 1, true, Sort::radix); }
 void BM_ListCpu(benchmark::State& s) { run(s, Backend::cpu, 2); }
 void BM_ListCuda(benchmark::State& s) { run(s, Backend::cuda, 2); }
 void BM_ListCudaThreePass(benchmark::State& s) { run(s, Backend::cuda, 2, false); }
@@ -119,7 +126,9 @@ BENCHMARK(BM_RebuildCuda) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMilli
 BENCHMARK(BM_RebuildCudaThreePass) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RebuildCudaGraph) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RebuildCudaGraphThreePass) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RebuildCudaGraphRadix) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_BinCuda) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BinCudaRadix) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ListCuda) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ListCudaThreePass) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RebuildCpu) FGN_SIZES_CPU->UseManualTime()->Unit(benchmark::kMillisecond);

@@ -1,8 +1,10 @@
-// CUDA neighbour search: cell keys → CUB stable radix sort → first point of each cell (binary search)
-// → sorted 16-byte points. Lists in one pass (build_neighbors_kernel: one walk, row offsets by a
-// single-pass scan with decoupled look-back, entries from the walk's hit masks), or in three (count →
-// CUB scan → fill, which walks again; a warp per query, or a thread per query for large sets), all in
-// the order of detail::for_each_neighbor, the walk the CPU twin (host/neighbor_search_cpu.cpp) runs.
+// CUDA neighbour search: the points sorted by cell, by counting (atomic counts per cell, a scan that
+// gives the cells' starts, each point placed by its rank within its cell) or by CUB's stable radix
+// sort of cell keys (then the cells' starts by binary search), into sorted 16-byte points. Lists in
+// one pass (build_neighbors_kernel: one walk, row offsets by a single-pass scan with decoupled
+// look-back, entries from the walk's hit masks), or in three (count → CUB scan → fill, which walks
+// again; a warp per query, or a thread per query for large sets), all in the order of
+// detail::for_each_neighbor, the walk the CPU twin (host/neighbor_search_cpu.cpp) runs.
 #include <cub/block/block_reduce.cuh>
 #include <cuda/atomic>
 
@@ -51,6 +53,47 @@ __global__ void finish_bin_kernel(const Vec3* __restrict__ points, const std::ui
     }
     cell_begin[t] = lo;
   }
+}
+
+// ---- Binning by counting (the default) ----------------------------------------------------------
+// Each point takes a rank in its cell's arrival order (an atomic count per cell); the exclusive scan
+// of the counts gives the cells' starts; the cells' members are scattered in that arrival order and
+// then each moved to its rank by local index among its cell's members, so the result is the stable
+// sort's: by cell, and by index within a cell. A few short kernels, where the radix sort's passes
+// run on a handful of blocks at small sizes; measured up to 10M points, it is the faster at every
+// size. Scratch: a.keys (each point's cell), a.order (its arrival rank), a.keys_sorted (the cells'
+// members in arrival order); the counts are made in a.cell_begin.
+
+__global__ void count_cells_kernel(GridSpec spec, const Vec3* __restrict__ points, std::uint32_t n,
+                                   std::uint32_t* __restrict__ keys, std::uint32_t* __restrict__ rank,
+                                   std::uint32_t* __restrict__ counts) {
+  const std::uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i >= n) return;
+  const std::uint32_t key = cell_index(spec, cell_of(spec, points[i]));
+  keys[i] = key;
+  rank[i] = atomicAdd(counts + key, 1u);
+}
+
+__global__ void scatter_cells_kernel(const std::uint32_t* __restrict__ keys, const std::uint32_t* __restrict__ rank,
+                                     const std::uint32_t* __restrict__ cell_begin, std::uint32_t n,
+                                     std::uint32_t* __restrict__ members) {
+  const std::uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i < n) members[cell_begin[keys[i]] + rank[i]] = i;
+}
+
+__global__ void order_cells_kernel(const Vec3* __restrict__ points, const std::uint32_t* __restrict__ keys,
+                                   const std::uint32_t* __restrict__ cell_begin,
+                                   const std::uint32_t* __restrict__ members, std::uint32_t n,
+                                   std::uint32_t index_offset, std::uint32_t* __restrict__ order_sorted,
+                                   Float4* __restrict__ out) {
+  const std::uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i >= n) return;
+  const std::uint32_t key = keys[i], begin = cell_begin[key], end = cell_begin[key + 1];
+  std::uint32_t at = begin;
+  for (std::uint32_t u = begin; u < end; ++u) at += members[u] < i ? 1u : 0u;
+  order_sorted[at] = i;
+  const Vec3 p = points[i];
+  reinterpret_cast<float4*>(out)[at] = make_float4(p.x, p.y, p.z, __uint_as_float(index_offset + i));
 }
 
 // Below thread_walk_min_queries both list builds give a query a warp and each stencil cell a lane
@@ -304,9 +347,26 @@ __global__ void __launch_bounds__(block_threads)
 }  // namespace
 
 void bin_points(Context& ctx, const GridSpec& spec, const Vec3* points, std::uint32_t n, std::uint32_t index_offset,
-                BinArrays a) {
+                BinArrays a, bool counting) {
   cudaStream_t s = to_stream(ctx.stream());
   const auto cells = static_cast<std::uint32_t>(spec.num_cells());
+  if (counting) {
+    FGN_CUDA_CHECK(cudaMemsetAsync(a.cell_begin, 0, (std::size_t{cells} + 1) * sizeof(std::uint32_t), s));
+    if (n > 0) {
+      count_cells_kernel<<<grid_size(n, block_threads), block_threads, 0, s>>>(spec, points, n, a.keys, a.order,
+                                                                              a.cell_begin);
+      FGN_CUDA_CHECK_LAUNCH(s);
+    }
+    exclusive_sum_async(ctx, a.cell_begin, a.cell_begin, std::size_t{cells} + 1);  // in place
+    if (n == 0) return;
+    scatter_cells_kernel<<<grid_size(n, block_threads), block_threads, 0, s>>>(a.keys, a.order, a.cell_begin, n,
+                                                                              a.keys_sorted);
+    FGN_CUDA_CHECK_LAUNCH(s);
+    order_cells_kernel<<<grid_size(n, block_threads), block_threads, 0, s>>>(
+        points, a.keys, a.cell_begin, a.keys_sorted, n, index_offset, a.order_sorted, a.points_sorted);
+    FGN_CUDA_CHECK_LAUNCH(s);
+    return;
+  }
   if (n > 0) {
     cell_keys_kernel<<<grid_size(n, block_threads), block_threads, 0, s>>>(spec, points, n, a.keys, a.order);
     FGN_CUDA_CHECK_LAUNCH(s);

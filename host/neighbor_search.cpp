@@ -67,7 +67,8 @@ void CellGrid::bin_async(Context& ctx, Span<const Vec3> points, std::uint32_t in
   const detail::BinArrays arrays{keys_.data(),         keys_sorted_.data(), order_.data(),
                                  order_sorted_.data(), cell_begin_.data(),  points_sorted_.data()};
   if (ctx.is_cuda()) {
-    FGN_CUDA_CALL(detail::cuda::bin_points(ctx, spec_, points.data(), n, index_offset, arrays));
+    FGN_CUDA_CALL(detail::cuda::bin_points(ctx, spec_, points.data(), n, index_offset, arrays,
+                                           gpu_sort_ == GpuSort::counting));
   } else {
     detail::cpu::bin_points(spec_, points.data(), n, index_offset, arrays);
   }

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include "cpu_isa.hpp"
@@ -331,24 +332,54 @@ TEST(NeighborSearchCuda, EdgeCases) {
   }
 }
 
+// Both GPU sorts (by counting and by radix sort) give the CPU's permutation, cell starts and sorted
+// points: random points, a crowded cluster with points far outside the grid (cells of hundreds of
+// points), a non-finite point, one point and none.
 TEST(NeighborSearchCuda, BinningMatchesCpu) {
   FGN_REQUIRE_CUDA();
-  const auto pts = test::random_points(50000, {0, 0, 0}, {2, 1, 1}, 12);
+  struct Case {
+    const char* name;
+    std::vector<Vec3> pts;
+  };
+  auto crowded = test::random_points(3000, {0.4f, 0.4f, 0.4f}, {0.6f, 0.6f, 0.6f}, 8);
+  const auto sparse = test::random_points(500, {-2.f, -2.f, -2.f}, {3.f, 3.f, 3.f}, 9);
+  crowded.insert(crowded.end(), sparse.begin(), sparse.end());
+  crowded.push_back({std::numeric_limits<float>::quiet_NaN(), 0.5f, 0.5f});
+  const std::vector<Case> cases{{"random", test::random_points(50000, {0, 0, 0}, {2, 1, 1}, 12)},
+                                {"crowded", crowded},
+                                {"one point", {{0.3f, 0.2f, 0.1f}}},
+                                {"none", {}}};
   const GridSpec spec = make_grid({0, 0, 0}, {2, 1, 1}, 0.07f);
-  std::vector<std::uint32_t> order[2], begin[2];
-  for (int b = 0; b < 2; ++b) {
-    Context ctx(b == 0 ? Backend::cpu : Backend::cuda);
-    auto d = Buffer<Vec3>::from_host(pts, ctx.space());
-    CellGrid grid(ctx.space(), spec);
-    grid.bin_async(ctx, d.view(), 5);
-    ctx.synchronize();
-    order[b].resize(pts.size());
-    detail::copy_bytes(order[b].data(), MemorySpace::host, grid.sorted_order().data(), ctx.space(), pts.size() * 4);
-    begin[b].resize(spec.num_cells() + 1);
-    detail::copy_bytes(begin[b].data(), MemorySpace::host, grid.cell_begin().data(), ctx.space(), begin[b].size() * 4);
+  using Sort = CellGrid::GpuSort;
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const std::size_t n = c.pts.size();
+    std::vector<std::uint32_t> order[3], begin[3];
+    std::vector<Float4> sorted[3];
+    const Sort sorts[3] = {Sort::counting, Sort::counting, Sort::radix};  // [0]: the CPU
+    for (int b = 0; b < 3; ++b) {
+      Context ctx(b == 0 ? Backend::cpu : Backend::cuda);
+      auto d = Buffer<Vec3>::from_host(c.pts, ctx.space());
+      CellGrid grid(ctx.space(), spec);
+      grid.set_gpu_sort(sorts[b]);
+      grid.bin_async(ctx, d.view(), 5);
+      ctx.synchronize();
+      order[b].resize(n);
+      detail::copy_bytes(order[b].data(), MemorySpace::host, grid.sorted_order().data(), ctx.space(), n * 4);
+      begin[b].resize(spec.num_cells() + 1);
+      detail::copy_bytes(begin[b].data(), MemorySpace::host, grid.cell_begin().data(), ctx.space(), begin[b].size() * 4);
+      sorted[b].resize(n);
+      detail::copy_bytes(sorted[b].data(), MemorySpace::host, grid.view().points, ctx.space(), n * sizeof(Float4));
+    }
+    for (int b = 1; b < 3; ++b) {
+      SCOPED_TRACE(b == 1 ? "by counting" : "by radix sort");
+      EXPECT_EQ(order[b], order[0]);
+      EXPECT_EQ(begin[b], begin[0]);
+      ASSERT_EQ(sorted[b].size(), n);
+      for (std::size_t k = 0; k < n; ++k)
+        ASSERT_EQ(std::memcmp(&sorted[b][k], &sorted[0][k], sizeof(Float4)), 0) << "sorted point " << k;
+    }
   }
-  EXPECT_EQ(order[1], order[0]);
-  EXPECT_EQ(begin[1], begin[0]);
 }
 
 }  // namespace

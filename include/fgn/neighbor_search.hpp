@@ -1,7 +1,7 @@
 // Fixed-radius neighbour search on a uniform grid (cell size = search radius), both backends.
 //
-// A CellGrid bins one point set: cell keys, a stable sort by key (CUB radix sort on the GPU, a
-// counting sort on the CPU — the same permutation), and the first point of every cell. Static sets
+// A CellGrid bins one point set: cell keys, a stable sort by key (a counting sort on both backends,
+// or CUB's radix sort on the GPU — the same permutation), and the first point of every cell. Static sets
 // (walls) are binned once and reused; moving sets are binned again each step. find_neighbors then
 // builds an exact compressed-sparse-row list, on the GPU in one walk with a single-pass scan of the
 // row lengths (or count → scan → fill), on the CPU in one walk (blocks of queries appended in
@@ -50,8 +50,16 @@ class CellGrid {
   detail::GridView view() const;
   std::size_t memory_bytes() const;
 
+  // How the GPU sorts the points by cell (the same order either way): by counting (the default:
+  // atomic counts per cell, their scan, then each point placed by its rank among its cell's members,
+  // a cost that grows with the square of a cell's occupancy, tens of points at most in a fluid), or
+  // by CUB's radix sort. The CPU always counts.
+  enum class GpuSort { counting, radix };
+  void set_gpu_sort(GpuSort sort) { gpu_sort_ = sort; }
+
  private:
   GridSpec spec_;
+  GpuSort gpu_sort_ = GpuSort::counting;
   MemorySpace space_;
   std::size_t count_ = 0;
   std::uint32_t index_offset_ = 0;

@@ -12,7 +12,7 @@
 namespace fgn::detail {
 
 struct BinArrays {
-  std::uint32_t* keys;          // n
+  std::uint32_t* keys;          // n (scratch of the bin, as are keys_sorted and order)
   std::uint32_t* keys_sorted;   // n
   std::uint32_t* order;         // n
   std::uint32_t* order_sorted;  // n: local index of the k-th point in cell order
@@ -45,8 +45,9 @@ inline bool gpu_thread_walk(std::uint32_t nq) { return nq >= thread_walk_min_que
 inline bool gpu_list_in_one_pass(bool single_pass, std::uint32_t nq) { return single_pass && !gpu_thread_walk(nq); }
 
 namespace cuda {
+// counting: sorted by counting (CellGrid::GpuSort::counting), else by CUB's radix sort.
 void bin_points(Context& ctx, const GridSpec& spec, const Vec3* points, std::uint32_t n, std::uint32_t index_offset,
-                BinArrays a);
+                BinArrays a, bool counting);
 // The list in one pass: offsets (nq + 1 entries), the list's total (scratch[0], device memory;
 // scratch holds neighbor_scratch_words(nq)) and the rows that fit `capacity`. Enqueued only.
 void build_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset,
