@@ -52,6 +52,7 @@ struct LinearArgs {
   std::uint32_t w_out_stride = 0, w_in_stride = 0;
   const float* bias = nullptr;  // per output column, or null
   bool relu = false;            // y = max(·, 0) as it is stored
+  const float* residual = nullptr;  // then + residual (y0's layout; only with y0 alone), or null
   float* y0 = nullptr;          // outputs [y0 | y1], row strides n0 and n1; a null output is skipped
   float* y1 = nullptr;
   std::uint32_t n0 = 0, n1 = 0;
@@ -143,7 +144,8 @@ __global__ void __launch_bounds__(threads) linear_kernel(LinearArgs p) {
   __syncthreads();
   for (unsigned i = t; i < bm * bn; i += threads) {
     const unsigned r = i / bn, c = i - r * bn;
-    y[static_cast<std::size_t>(row0 + r) * width + col0 + c] = ys[r][c];
+    const std::size_t at = static_cast<std::size_t>(row0 + r) * width + col0 + c;
+    y[at] = p.residual ? ys[r][c] + p.residual[at] : ys[r][c];  // the residual as add writes it
   }
 }
 
@@ -629,7 +631,7 @@ __global__ void __launch_bounds__(threads) mse_grad_kernel(MatrixView<const floa
 // ----- entry points ------------------------------------------------------------------------------------
 
 void nn_linear_forward(Context& ctx, MatrixView<const float> a, MatrixView<const float> b, MatrixView<const float> w,
-                       const float* bias, MatrixView<float> y, bool relu) {
+                       const float* bias, MatrixView<float> y, bool relu, const float* residual) {
   LinearArgs p;
   p.x0 = a.data;
   p.c0 = a.cols;
@@ -640,6 +642,7 @@ void nn_linear_forward(Context& ctx, MatrixView<const float> a, MatrixView<const
   p.w_in_stride = 1;
   p.bias = bias;
   p.relu = relu;
+  p.residual = residual;
   p.y0 = y.data;
   p.n0 = y.cols;
   p.rows = y.rows;

@@ -77,18 +77,22 @@ struct MlpPass {
   const T* bias(std::size_t k) const { return params + layout.bias_offset[k]; }
   std::size_t layers() const { return layout.sizes.size() - 1; }
 
-  // Input x (layout.split == 0) or the concatenation [a | b].
-  MatrixView<const T> forward(Context& ctx, Slots<T>& slots, MatrixView<const T> a, MatrixView<const T> b) {
+  // Input x (layout.split == 0) or the concatenation [a | b]. A residual (rows × the output width) is
+  // added to the last layer's output as it is stored, so act.back() holds output + residual (the
+  // backward never reads the last layer's output).
+  MatrixView<const T> forward(Context& ctx, Slots<T>& slots, MatrixView<const T> a, MatrixView<const T> b,
+                              MatrixView<const T> residual = {}) {
     const std::uint32_t rows = a.rows;
     act.clear();
     MatrixView<const T> in = a;
     for (std::size_t k = 0; k < layers(); ++k) {
       Matrix<T>& y = slots.get(rows, static_cast<std::uint32_t>(layout.sizes[k + 1]));
-      const bool relu = k + 1 < layers();
+      const bool last = k + 1 == layers();
+      const MatrixView<const T> r = last ? residual : MatrixView<const T>{};
       if (k == 0 && layout.split > 0) {
-        linear2_forward<T>(ctx, a, b, weight(0), bias(0), y.view(), relu);
+        linear2_forward<T>(ctx, a, b, weight(0), bias(0), y.view(), !last, r);
       } else {
-        linear_forward<T>(ctx, in, weight(k), bias(k), y.view(), relu);
+        linear_forward<T>(ctx, in, weight(k), bias(k), y.view(), !last, r);
       }
       act.push_back(&y);
       in = cview(y);
@@ -463,14 +467,7 @@ void Network<T>::forward(Context& ctx, const T* params, const GraphBatch<T>& bat
       MessagePass<T> msg(config_, layout_, params, l);
       const MatrixView<const T> m = msg.run(ctx, slots, b, h, cache.wsum.data(), false);
       MlpPass<T> upd{layout_.update[static_cast<std::size_t>(l)], params, {}};
-      MatrixView<const T> u = upd.forward(ctx, slots, h, m);
-      if (config_.residual) {
-        Matrix<T>& hn = slots.get(n, L);
-        add<T>(ctx, h, u, hn.view());
-        h = cview(hn);
-      } else {
-        h = u;
-      }
+      h = upd.forward(ctx, slots, h, m, config_.residual ? h : MatrixView<const T>{});  // h (+) Φ([h, m])
     }
     MlpPass<T> dec{layout_.decoder, params, {}};
     const MatrixView<const T> y = dec.forward(ctx, slots, prefix(h, b.output_rows), {});
@@ -495,14 +492,7 @@ void Network<T>::forward(Context& ctx, const T* params, const GraphBatch<T>& bat
       Matrix<T>& msum = slots.get(n, L);
       segment_sum_forward<T>(ctx, g, m, msum.view());
       MlpPass<T> upd{layout_.update[static_cast<std::size_t>(l)], params, {}};
-      const MatrixView<const T> u = upd.forward(ctx, slots, h, cview(msum));
-      if (config_.residual) {
-        Matrix<T>& hn = slots.get(n, L);
-        add<T>(ctx, h, u, hn.view());
-        h = cview(hn);
-      } else {
-        h = u;
-      }
+      h = upd.forward(ctx, slots, h, cview(msum), config_.residual ? h : MatrixView<const T>{});
     }
     if (config_.residual) {
       Matrix<T>& en = slots.get(E, L);
@@ -569,7 +559,7 @@ void Network<T>::backward(Context& ctx, const T* params, const GraphBatch<T>& ba
       for (std::size_t k = 0; k + 1 < upd.layout.sizes.size(); ++k)
         upd.act.push_back(&fwd.get(n, static_cast<std::uint32_t>(upd.layout.sizes[k + 1])));
       upds.push_back(upd);
-      hs.push_back(config_.residual ? cview(fwd.get(n, L)) : cview(*upd.act.back()));
+      hs.push_back(cview(*upd.act.back()));  // h (+) Φ: the residual is added in the last layer
     }
     MlpPass<T> dec{layout_.decoder, params, {}};
     for (std::size_t k = 0; k + 1 < layout_.decoder.sizes.size(); ++k)
@@ -620,7 +610,7 @@ void Network<T>::backward(Context& ctx, const T* params, const GraphBatch<T>& ba
       msum = &fwd.get(n, L);
       for (std::size_t k = 0; k + 1 < upd.layout.sizes.size(); ++k)
         upd.act.push_back(&fwd.get(n, static_cast<std::uint32_t>(upd.layout.sizes[k + 1])));
-      hvs.push_back(config_.residual ? cview(fwd.get(n, L)) : cview(*upd.act.back()));
+      hvs.push_back(cview(*upd.act.back()));  // h (+) Φ: the residual is added in the last layer
     }
     es.push_back(config_.residual ? cview(fwd.get(E, L)) : cview(*msg.act.back()));
     st.push_back({hsrc, msg, msum, upd});

@@ -211,6 +211,13 @@ void cpu_relu(MatrixView<T> y) {
   cpu_relu(MatrixView<const T>{y.data, y.rows, y.cols}, y);
 }
 
+// What a dense layer does to its output before it is stored: the ReLU, then the residual (or none).
+template <class T>
+void cpu_epilogue(MatrixView<T> y, bool relu, MatrixView<const T> residual) {
+  if (relu) cpu_relu(y);
+  if (residual.data) cpu_elementwise(y.size(), [&](std::size_t i) { y.data[i] += residual.data[i]; });
+}
+
 // m_i = Σ_e w_e x[src_e] / Σ_e w_e (eq. 7), 0 where Σ_e w_e = 0.
 template <class T>
 void cpu_weighted_mean_forward(const GraphView& g, const T* w, MatrixView<const T> x, MatrixView<T> m, T* wsum) {
@@ -326,19 +333,21 @@ void check_linear(const char* op, MatrixView<const T> x, MatrixView<const T> w) 
 
 template <class T>
 void linear_forward(Context& ctx, MatrixView<const T> x, MatrixView<const T> w, const T* b, MatrixView<T> y,
-                    bool relu) {
+                    bool relu, MatrixView<const T> residual) {
   constexpr const char* op = "linear_forward";
   const bool gpu = use_cuda<T>(ctx, op);
   check_linear(op, x, w);
   expect_output(op, "y", y, x.rows, w.rows);
+  if (residual.data) expect_input(op, "residual", residual, x.rows, w.rows);
   if (!y.data) return;
   if (gpu) {
     if constexpr (std::is_same_v<T, float>)
-      FGN_CUDA_CALL(detail::cuda::nn_linear_forward(ctx, x, no_columns<const float>(x.rows), w, b, y, relu));
+      FGN_CUDA_CALL(detail::cuda::nn_linear_forward(ctx, x, no_columns<const float>(x.rows), w, b, y, relu,
+                                                    residual.data));
     return;
   }
   cpu_linear_forward(x, no_columns<const T>(x.rows), w, b, y);
-  if (relu) cpu_relu(y);
+  cpu_epilogue(y, relu, residual);
 }
 
 template <class T>
@@ -361,19 +370,20 @@ void linear_backward(Context& ctx, MatrixView<const T> x, MatrixView<const T> w,
 
 template <class T>
 void linear2_forward(Context& ctx, MatrixView<const T> a, MatrixView<const T> b, MatrixView<const T> w,
-                     const T* bias, MatrixView<T> y, bool relu) {
+                     const T* bias, MatrixView<T> y, bool relu, MatrixView<const T> residual) {
   constexpr const char* op = "linear2_forward";
   const bool gpu = use_cuda<T>(ctx, op);
   check_linear2(op, a, b, w);
   expect_output(op, "y", y, a.rows, w.rows);
+  if (residual.data) expect_input(op, "residual", residual, a.rows, w.rows);
   if (!y.data) return;
   if (gpu) {
     if constexpr (std::is_same_v<T, float>)
-      FGN_CUDA_CALL(detail::cuda::nn_linear_forward(ctx, a, b, w, bias, y, relu));
+      FGN_CUDA_CALL(detail::cuda::nn_linear_forward(ctx, a, b, w, bias, y, relu, residual.data));
     return;
   }
   cpu_linear_forward(a, b, w, bias, y);
-  if (relu) cpu_relu(y);
+  cpu_epilogue(y, relu, residual);
 }
 
 template <class T>
@@ -713,11 +723,12 @@ void build_transpose(std::uint32_t num_src, std::uint32_t num_edges, const std::
 // ----- instantiations -------------------------------------------------------------------------------
 
 #define FGN_NN_INSTANTIATE(T)                                                                                        \
-  template void linear_forward<T>(Context&, MatrixView<const T>, MatrixView<const T>, const T*, MatrixView<T>, bool);\
+  template void linear_forward<T>(Context&, MatrixView<const T>, MatrixView<const T>, const T*, MatrixView<T>, bool, \
+                                  MatrixView<const T>);                                                             \
   template void linear_backward<T>(Context&, MatrixView<const T>, MatrixView<const T>, MatrixView<const T>,          \
                                    MatrixView<T>, MatrixView<T>, T*);                                               \
   template void linear2_forward<T>(Context&, MatrixView<const T>, MatrixView<const T>, MatrixView<const T>,          \
-                                   const T*, MatrixView<T>, bool);                                                  \
+                                   const T*, MatrixView<T>, bool, MatrixView<const T>);                             \
   template void linear2_backward<T>(Context&, MatrixView<const T>, MatrixView<const T>, MatrixView<const T>,         \
                                     MatrixView<const T>, MatrixView<T>, MatrixView<T>, MatrixView<T>, T*);          \
   template void relu_forward<T>(Context&, MatrixView<const T>, MatrixView<T>);                                       \

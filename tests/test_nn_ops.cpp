@@ -379,18 +379,22 @@ TEST(NnOps, LinearForwardMatchesNaiveLoop) {
   }
 }
 
-// A dense layer with its ReLU folded in equals the layer followed by relu_forward, to the last bit,
-// for the plain and the two-input layer and every tile shape of the GPU kernel (outputs 3 to 128).
-void expect_relu_folded(Context& ctx) {
+// A dense layer with its ReLU, or its residual, or both folded in equals the layer followed by
+// relu_forward and then add, to the last bit, for the plain and the two-input layer and every tile
+// shape of the GPU kernel (outputs 3 to 128). relu and residual pick what is folded.
+void expect_epilogue_folded(Context& ctx, bool relu, bool residual) {
   const u32 n = 1031, ca = 37, cb = 11;
   for (const u32 out : {3u, 16u, 32u, 64u, 128u}) {
-    SCOPED_TRACE(::testing::Message() << out << " outputs");
+    SCOPED_TRACE(::testing::Message() << out << " outputs, relu " << relu << ", residual " << residual);
     const u32 in = ca + cb;
     const std::vector<float> a = cast<float>(random_values(n * ca, 81 + out)), b = cast<float>(random_values(n * cb, 82)),
-                             w = cast<float>(random_values(out * in, 83)), bias = cast<float>(random_values(out, 84));
+                             w = cast<float>(random_values(out * in, 83)), bias = cast<float>(random_values(out, 84)),
+                             r = cast<float>(random_values(std::size_t{n} * out, 85));
     const Buffer<float> a_d = Buffer<float>::from_host(a, ctx.space()), b_d = Buffer<float>::from_host(b, ctx.space()),
-                        w_d = Buffer<float>::from_host(w, ctx.space()), bias_d = Buffer<float>::from_host(bias, ctx.space());
-    Buffer<float> y(std::size_t{n} * out, ctx.space()), y_relu(std::size_t{n} * out, ctx.space());
+                        w_d = Buffer<float>::from_host(w, ctx.space()), bias_d = Buffer<float>::from_host(bias, ctx.space()),
+                        r_d = Buffer<float>::from_host(r, ctx.space());
+    Buffer<float> y(std::size_t{n} * out, ctx.space()), y_folded(std::size_t{n} * out, ctx.space());
+    const MatrixView<const float> rv = residual ? MatrixView<const float>{r_d.data(), n, out} : MatrixView<const float>{};
     for (const bool two : {false, true}) {
       const MatrixView<const float> wv{w_d.data(), out, two ? in : ca};
       std::vector<float> wa;  // the plain layer takes the first ca columns of w as its own matrix
@@ -401,26 +405,34 @@ void expect_relu_folded(Context& ctx) {
       }
       const MatrixView<const float> wp = two ? wv : MatrixView<const float>{wa_d.data(), out, ca};
       const MatrixView<const float> av{a_d.data(), n, ca}, bv{b_d.data(), n, cb};
-      const MatrixView<float> yv{y.data(), n, out}, yr{y_relu.data(), n, out};
+      const MatrixView<float> yv{y.data(), n, out}, yf{y_folded.data(), n, out};
       if (two) {
         linear2_forward<float>(ctx, av, bv, wp, bias_d.data(), yv);
-        linear2_forward<float>(ctx, av, bv, wp, bias_d.data(), yr, true);
+        linear2_forward<float>(ctx, av, bv, wp, bias_d.data(), yf, relu, rv);
       } else {
         linear_forward<float>(ctx, av, wp, bias_d.data(), yv);
-        linear_forward<float>(ctx, av, wp, bias_d.data(), yr, true);
+        linear_forward<float>(ctx, av, wp, bias_d.data(), yf, relu, rv);
       }
-      relu_forward<float>(ctx, MatrixView<const float>{y.data(), n, out}, yv);
+      const MatrixView<const float> yc{y.data(), n, out};
+      if (relu) relu_forward<float>(ctx, yc, yv);
+      if (residual) add<float>(ctx, rv, yc, yv);  // h + u, as the residual networks added it
       ctx.synchronize();
-      const std::vector<float> ref = y.to_host(), got = y_relu.to_host();
-      expect_bitwise(got, ref, two ? "linear2 with relu" : "linear with relu");
-      EXPECT_GT(std::count(got.begin(), got.end(), 0.f), 0) << "no output was clipped";
+      const std::vector<float> ref = y.to_host(), got = y_folded.to_host();
+      expect_bitwise(got, ref, two ? "linear2, folded" : "linear, folded");
+      if (relu && !residual) EXPECT_GT(std::count(got.begin(), got.end(), 0.f), 0) << "no output was clipped";
     }
   }
 }
 
 TEST(NnOps, ReluFoldedIntoTheLayerIsTheLayerThenRelu) {
   Context cpu(Backend::cpu);
-  expect_relu_folded(cpu);
+  expect_epilogue_folded(cpu, true, false);
+}
+
+TEST(NnOps, ResidualFoldedIntoTheLayerIsTheLayerThenAdd) {
+  Context cpu(Backend::cpu);
+  expect_epilogue_folded(cpu, false, true);
+  expect_epilogue_folded(cpu, true, true);
 }
 
 // The two-input layer is the dense layer on [a | b], to the last bit (the same order of summation).
@@ -1093,7 +1105,14 @@ TEST(NnOpsCuda, Linear2MatchesCpu) {
 TEST(NnOpsCuda, ReluFoldedIntoTheLayerIsTheLayerThenRelu) {
   FGN_REQUIRE_CUDA();
   Context gpu(Backend::cuda);
-  expect_relu_folded(gpu);
+  expect_epilogue_folded(gpu, true, false);
+}
+
+TEST(NnOpsCuda, ResidualFoldedIntoTheLayerIsTheLayerThenAdd) {
+  FGN_REQUIRE_CUDA();
+  Context gpu(Backend::cuda);
+  expect_epilogue_folded(gpu, false, true);
+  expect_epilogue_folded(gpu, true, true);
 }
 
 // Skipped outputs: only db of a two-input layer (its output tiles come second), only the bias gradient,

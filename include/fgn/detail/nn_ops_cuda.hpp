@@ -13,9 +13,10 @@
 namespace fgn::detail::cuda {
 
 // y = [a | b] wᵀ + bias (b may have 0 columns: a plain dense layer); w: y.cols × (a.cols + b.cols).
-// relu: y = max(·, 0), applied as the results are stored.
+// relu: y = max(·, 0), and then residual (y's shape, or null) added, as the results are stored.
 void nn_linear_forward(Context& ctx, nn::MatrixView<const float> a, nn::MatrixView<const float> b,
-                       nn::MatrixView<const float> w, const float* bias, nn::MatrixView<float> y, bool relu = false);
+                       nn::MatrixView<const float> w, const float* bias, nn::MatrixView<float> y, bool relu = false,
+                       const float* residual = nullptr);
 // da = dy w_a (=), db = dy w_b (=), dw += dyᵀ [a | b], dbias += Σ_rows dy; any output may be null.
 void nn_linear_backward(Context& ctx, nn::MatrixView<const float> a, nn::MatrixView<const float> b,
                         nn::MatrixView<const float> w, nn::MatrixView<const float> dy, nn::MatrixView<float> da,

@@ -27,10 +27,11 @@
 namespace fgn::nn {
 
 // y = x wᵀ + b, with x: n × in, w: out × in, b: out (may be null: no bias), y: n × out. With relu,
-// y = max(x wᵀ + b, 0), as relu_forward would make it (on the GPU in the same kernel).
+// y = max(x wᵀ + b, 0), as relu_forward would make it; with a residual r (n × out, not overlapping
+// y), r is added last, y = (x wᵀ + b) + r, as add would make it. On the GPU both in the same kernel.
 template <class T>
 void linear_forward(Context& ctx, MatrixView<const T> x, MatrixView<const T> w, const T* b, MatrixView<T> y,
-                    bool relu = false);
+                    bool relu = false, MatrixView<const T> residual = {});
 // dx = dy w (=); dw += dyᵀ x; db += Σ_rows dy.
 template <class T>
 void linear_backward(Context& ctx, MatrixView<const T> x, MatrixView<const T> w, MatrixView<const T> dy,
@@ -40,7 +41,7 @@ void linear_backward(Context& ctx, MatrixView<const T> x, MatrixView<const T> w,
 // w = [w_a | w_b] of shape out × (ca + cb) (a: n × ca, b: n × cb).
 template <class T>
 void linear2_forward(Context& ctx, MatrixView<const T> a, MatrixView<const T> b, MatrixView<const T> w,
-                     const T* bias, MatrixView<T> y, bool relu = false);
+                     const T* bias, MatrixView<T> y, bool relu = false, MatrixView<const T> residual = {});
 // da = dy w_a (=), db = dy w_b (=), dw += dyᵀ [a | b], dbias += Σ_rows dy.
 template <class T>
 void linear2_backward(Context& ctx, MatrixView<const T> a, MatrixView<const T> b, MatrixView<const T> w,
