@@ -67,6 +67,12 @@ struct NetRun {
     net.infer(ctx, params.data(), b, out, cache);
   }
 };
+
+// Whether both node networks have fused kernels (the fused inference's memory estimate assumes both).
+bool can_fuse(const nn::FgnModel& model) {
+  return nn::fused_inference_supported(model.net(nn::NetRole::advection).config) &&
+         nn::fused_inference_supported(model.net(nn::NetRole::pressure).config);
+}
 }  // namespace
 
 struct FgnSolver::Impl {
@@ -91,6 +97,7 @@ struct FgnSolver::Impl {
   MovingBoundary moving;
   std::unique_ptr<BoundaryBodies> bodies;  // the scene's, for a share of its moving boundary
   std::int64_t clock = 0;                  // the run's step at this solver's step 0
+  bool fused_for_memory = false;           // the fused inference, because layer by layer does not fit
   std::int64_t steps = 0;
   FgnStepStats stats;
   std::unique_ptr<StageTimer> timer;
@@ -280,22 +287,30 @@ struct FgnSolver::Impl {
 FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const HostParticles& initial, const nn::FgnModel& model,
                      const std::string& model_path, const LatticeConstants* lattice, const BoundaryShare* share) {
   nn::check_model_for_scene(model, model_path, scene);
-  require_device_memory(ctx, SolverKind::fgn, scene, initial.counts(), 0);
+  const bool fused = fgn_needs_fused_inference(ctx, scene, initial.counts(), 0, can_fuse(model));
   impl_ = std::make_unique<Impl>(ctx, scene, ParticleSet(initial, ctx.space()), model,
                                  lattice ? *lattice
                                          : initial_lattice_constants(initial, scene.physics.l0,
                                                                      scene.solver.mps.re_number_density,
                                                                      scene.solver.mps.re_laplacian),
                                  scene_domain(scene, initial), 0, 0, share);
+  if (fused) {
+    set_fused_inference(true);
+    impl_->fused_for_memory = true;
+  }
 }
 
 FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const SolverState& state, const nn::FgnModel& model,
                      const std::string& model_path) {
   nn::check_model_for_scene(model, model_path, scene);
   check_solver_state(state, "FGN solver state");
-  require_device_memory(ctx, SolverKind::fgn, scene, state.particles.counts(), state.step);
+  const bool fused = fgn_needs_fused_inference(ctx, scene, state.particles.counts(), state.step, can_fuse(model));
   impl_ = std::make_unique<Impl>(ctx, scene, particle_set_from(state, ctx.space()), model, state.lattice,
                                  state.domain, state.step, state.removed);
+  if (fused) {
+    set_fused_inference(true);
+    impl_->fused_for_memory = true;
+  }
 }
 
 SolverState FgnSolver::state() const {
@@ -330,10 +345,16 @@ void FgnSolver::enable_timing(bool on) {
 const StageTimer* FgnSolver::timer() const { return impl_->timer.get(); }
 void FgnSolver::set_guard(bool on) { impl_->book.set_guard(on); }
 void FgnSolver::set_fused_inference(bool on) {
+  if (!on && impl_->fused_for_memory)
+    throw OutOfDeviceMemory(detail::concat(
+        impl_->scene.source.empty() ? impl_->scene.name : impl_->scene.source,
+        ": the FGN solver's layer-by-layer inference does not fit the GPU's free memory; it runs the fused "
+        "inference"));
   for (NetRun* r : {&impl_->adv, &impl_->prs})
     r->fused = on && impl_->ctx.is_cuda() && nn::fused_inference_supported(r->model.config);
 }
 bool FgnSolver::fused_inference() const { return impl_->adv.fused || impl_->prs.fused; }
+bool FgnSolver::fused_for_memory() const { return impl_->fused_for_memory; }
 void FgnSolver::reset_timing() {
   if (impl_->timer) impl_->timer->reset();
 }

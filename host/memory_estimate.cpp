@@ -19,12 +19,18 @@ namespace {
 //   an H100 the device peaks of the water fall, the bunny and test scene 0 are 311, 70.8 and 96.4 MB
 //   (fit 287, 82.4 and 95.4 MB; 2026-12-21). Building the inference graphs without their transposes
 //   and graph 2 from the number density's list took 7–9 % off the FGN device memory since (H200,
-//   the drop in free memory over a run: 30k 366 → 340 MiB, 1M 9094 → 8268 MiB); the coefficients
-//   are kept, now a little above the peak.
+//   the drop in free memory over a run: 30k 366 → 340 MiB, 1M 9094 → 8268 MiB), and folding the
+//   residual add into the dense layers more; the coefficients are kept: the ledger's peaks on an
+//   H200 since (2026-12-22, fgn_bench_fgn) are 30k 297 MiB (fit 290), 1M 7520 MiB (fit 8209).
+//   FGN on the GPU with the fused inference: the per-particle coefficient of the layer-by-layer
+//   inference (the lists, grids and particle arrays, which both hold) and a per-fluid one fitted to
+//   the ledger's peak of the same 30k run, 175 MiB; the 1M run's peak, 4150 MiB, is 5 % below
+//   that fit (4376 MiB).
 struct Coefficients {
   double per_particle, per_fluid;  // bytes
 };
-constexpr Coefficients mps_bytes{825, 2053}, fgn_cpu_bytes{502, 2722}, fgn_gpu_bytes{1114, 6873};
+constexpr Coefficients mps_bytes{825, 2053}, fgn_cpu_bytes{502, 2722}, fgn_gpu_bytes{1114, 6873},
+    fgn_fused_gpu_bytes{1114, 2853};
 constexpr double margin = 1.25;  // splashes and compression change the neighbour counts
 
 std::string gib(double bytes) {
@@ -35,14 +41,24 @@ std::string gib(double bytes) {
 
 }  // namespace
 
+const char* to_string(SolverKind solver) {
+  switch (solver) {
+    case SolverKind::mps: return "MPS";
+    case SolverKind::fgn: return "FGN";
+    case SolverKind::fgn_fused: return "FGN (fused inference)";
+  }
+  return "?";
+}
+
 MemoryEstimate estimate_memory(SolverKind solver, const ParticleCounts& counts, Backend backend) {
   MemoryEstimate e;
   e.solver = solver;
   e.particles = counts.total();
   e.fluid = counts.fluid;
-  const Coefficients& k = solver == SolverKind::mps  ? mps_bytes
-                          : backend == Backend::cuda ? fgn_gpu_bytes
-                                                     : fgn_cpu_bytes;
+  const Coefficients& k = solver == SolverKind::mps    ? mps_bytes
+                          : backend != Backend::cuda   ? fgn_cpu_bytes
+                          : solver == SolverKind::fgn ? fgn_gpu_bytes
+                                                       : fgn_fused_gpu_bytes;
   e.bytes = static_cast<std::size_t>(k.per_particle * static_cast<double>(e.particles) +
                                      k.per_fluid * static_cast<double>(e.fluid));
   return e;
@@ -52,10 +68,22 @@ void require_memory(const MemoryEstimate& e, std::size_t free_bytes, std::size_t
   const double need = margin * static_cast<double>(e.bytes);
   if (need <= static_cast<double>(free_bytes)) return;
   throw OutOfDeviceMemory(detail::concat(
-      what, ": too large for the GPU: the ", e.solver == SolverKind::mps ? "MPS" : "FGN", " solver needs about ",
+      what, ": too large for the GPU: the ", to_string(e.solver), " solver needs about ",
       gib(need), " for ", e.particles, " particles (", e.fluid, " fluid; estimate with a 25 % margin), and the GPU has ",
       gib(static_cast<double>(free_bytes)), " free of ", gib(static_cast<double>(total_bytes)),
       "; use a coarser or smaller scene, or the CPU backend (--backend cpu)"));
+}
+
+bool fgn_needs_fused_inference(const Context& ctx, const Scene& scene, const ParticleCounts& counts,
+                               std::int64_t start_step, bool can_fuse) {
+  try {
+    require_device_memory(ctx, SolverKind::fgn, scene, counts, start_step);
+    return false;
+  } catch (const OutOfDeviceMemory&) {
+    if (!can_fuse) throw;
+  }
+  require_device_memory(ctx, SolverKind::fgn_fused, scene, counts, start_step);
+  return true;
 }
 
 void require_device_memory(const Context& ctx, SolverKind solver, const Scene& scene, const ParticleCounts& counts,

@@ -60,6 +60,11 @@ SuiteResult run_scaling(const Options& o) {
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count(); };
   std::vector<SizeRow> rows;
   std::string stop_reason;
+  // A column refused up front by its solver's memory estimate (OutOfDeviceMemory) stays out of the
+  // larger sizes; the study goes on while any column runs (the fused FGN fits where the
+  // layer-by-layer one does not).
+  std::string refused[col_count];
+  std::size_t refused_at[col_count] = {};
   double mib_per_particle = 0, s_per_particle_step = 0;  // from the last size, to predict the next
 
   for (const std::size_t n : sizes) {
@@ -96,28 +101,36 @@ SuiteResult run_scaling(const Options& o) {
                      fmt_count(initial.counts().fluid).c_str(), fmt_count(initial.size()).c_str(), p + 1, places);
       try {
         for (int c = 0; c < col_count; ++c) {
-          if (c == col_fgn_fused && !gpu) continue;
+          if ((c == col_fgn_fused && !gpu) || !refused[c].empty()) continue;
           const detail::AllocationPeak memory(MemorySpace::device);  // the solver's device buffers at most
           StepTiming t;
-          if (c == col_fgn || c == col_fgn_fused) {
-            FgnSolver solver(ctx, scene, initial, model, model_desc);
-            solver.set_fused_inference(c == col_fgn_fused);
-            t = time_steps(ctx, warmup, steps, [&] { solver.step(); });
-          } else {
-            Scene sc = scene;
-            if (c == col_mps_paper) {
-              sc.solver.mps.cg_tolerance = 0.1;
-              sc.solver.mps.cg_relative = false;
-              sc.solver.mps.cg_max_iterations = 10;
-            }
-            MpsSolver solver(ctx, sc, initial);
-            t = time_steps(ctx, warmup, steps, [&] {
-              solver.step();
-              if (c == col_mps) {
-                iterations += solver.last_stats().cg_iterations;
-                ++iteration_steps;
+          try {
+            if (c == col_fgn || c == col_fgn_fused) {
+              FgnSolver solver(ctx, scene, initial, model, model_desc);
+              solver.set_fused_inference(c == col_fgn_fused);
+              t = time_steps(ctx, warmup, steps, [&] { solver.step(); });
+            } else {
+              Scene sc = scene;
+              if (c == col_mps_paper) {
+                sc.solver.mps.cg_tolerance = 0.1;
+                sc.solver.mps.cg_relative = false;
+                sc.solver.mps.cg_max_iterations = 10;
               }
-            });
+              MpsSolver solver(ctx, sc, initial);
+              t = time_steps(ctx, warmup, steps, [&] {
+                solver.step();
+                if (c == col_mps) {
+                  iterations += solver.last_stats().cg_iterations;
+                  ++iteration_steps;
+                }
+              });
+            }
+          } catch (const OutOfDeviceMemory& e) {  // refused up front by the solver's estimate
+            refused[c] = e.what();
+            refused_at[c] = n;
+            ms[c].clear();
+            row.ran[c] = false;
+            continue;
           }
           ms[c].push_back(t.median_ms);
           row.mib[c] = std::max(row.mib[c], memory.mib());
@@ -126,10 +139,11 @@ SuiteResult run_scaling(const Options& o) {
       } catch (const DeviceError& e) {
         out_of_memory = true;
         stop_reason = "stopped at " + fmt_count(n) + " fluid particles: " + e.what();
-      } catch (const OutOfDeviceMemory& e) {  // refused up front by the solver's estimate
-        out_of_memory = true;
-        stop_reason = "stopped at " + fmt_count(n) + " fluid particles: " + e.what();
       }
+    }
+    if (!out_of_memory && std::none_of(std::begin(row.ran), std::end(row.ran), [](bool b) { return b; })) {
+      out_of_memory = true;
+      stop_reason = "stopped at " + fmt_count(n) + " fluid particles: every solver is refused by its memory estimate";
     }
     if (out_of_memory) break;
     for (int c = 0; c < col_count; ++c) {
@@ -160,14 +174,23 @@ SuiteResult run_scaling(const Options& o) {
     std::vector<std::string> cells{fmt_count(s.fluid), fmt_count(s.particles), std::to_string(s.placements)};
     for (int c = 0; c < col_count; ++c) {
       if (c == col_fgn_fused && !gpu) continue;
+      if (!s.ran[c]) {
+        cells.push_back("refused");
+        continue;
+      }
       cells.push_back(s.placements > 1 ? fmt(s.ms[c]) + " (" + fmt(s.ms_lo[c]) + "–" + fmt(s.ms_hi[c]) + ")"
                                        : fmt(s.ms[c]));
     }
-    const double f = std::min(s.ms[col_fgn], gpu ? s.ms[col_fgn_fused] : s.ms[col_fgn]);
-    cells.push_back(fmt(s.cg_iterations));
-    cells.push_back(fmt(s.ms[col_mps] / f) + "×");
-    cells.push_back(fmt(s.ms[col_mps_paper] / f) + "×");
-    cells.push_back(fmt_count(static_cast<std::size_t>(std::llround(1e3 * static_cast<double>(s.fluid) / f))));
+    // The faster FGN variant that ran (0: none).
+    double f = 0;
+    for (const int c : {col_fgn, col_fgn_fused})
+      if (s.ran[c] && (f == 0 || s.ms[c] < f)) f = s.ms[c];
+    const auto ratio = [&](int c) { return f > 0 && s.ran[c] ? fmt(s.ms[c] / f) + "×" : std::string("—"); };
+    cells.push_back(s.ran[col_mps] ? fmt(s.cg_iterations) : std::string("—"));
+    cells.push_back(ratio(col_mps));
+    cells.push_back(ratio(col_mps_paper));
+    cells.push_back(f > 0 ? fmt_count(static_cast<std::size_t>(std::llround(1e3 * static_cast<double>(s.fluid) / f)))
+                          : std::string("—"));
     if (gpu) {
       cells.push_back(fmt(std::max(s.mib[col_fgn], s.mib[col_fgn_fused])));
       cells.push_back(fmt(s.mib[col_mps]));
@@ -175,14 +198,21 @@ SuiteResult run_scaling(const Options& o) {
     }
     t.rows.push_back(cells);
   }
+  std::string refusals;
+  for (int c = 0; c < col_count; ++c)
+    if (!refused[c].empty())
+      refusals += std::string(kColName[c]) + " refused from " + fmt_count(refused_at[c]) + " fluid particles on: " +
+                  refused[c] + ". ";
   t.notes = "FGN with " + model_desc + (gpu ? "; ratios use the faster FGN variant" : "") +
             ". Placements: the column moved along x by a random offset (seeded) within one column width. " +
-            (stop_reason.empty() ? std::string() : stop_reason + ". ") +
+            refusals + (stop_reason.empty() ? std::string() : stop_reason + ". ") +
             "Paper (GTX 1080 Ti): FGN 5–8× faster than MPS across resolutions.";
   r.tables.push_back(t);
 
   r.data["model"] = model_desc;
   r.data["stop_reason"] = stop_reason;
+  for (int c = 0; c < col_count; ++c)
+    if (!refused[c].empty()) r.data["refused"][kColName[c]] = {{"from_fluid", refused_at[c]}, {"reason", refused[c]}};
   r.data["rows"] = nlohmann::json::array();
   for (const SizeRow& s : rows) {
     nlohmann::json j = {{"fluid", s.fluid}, {"particles", s.particles}, {"placements", s.placements},
@@ -202,6 +232,7 @@ SuiteResult run_scaling(const Options& o) {
       if (c == col_fgn_fused && !gpu) continue;
       std::vector<double> x, y;
       for (const SizeRow& s : rows) {
+        if (!s.ran[c]) continue;
         x.push_back(static_cast<double>(s.fluid));
         y.push_back(s.ms[c]);
       }

@@ -522,6 +522,10 @@ int run_simulation(const SimulateOptions& o) {
                      ctx.is_cuda() ? "the model's networks have no fused kernels; they run layer by layer"
                                    : "the fused kernels are the GPU's; the CPU streams its node networks anyway");
     }
+    if (fgn->s.fused_for_memory() && !o.quiet)
+      std::fprintf(stderr,
+                   "fgn simulate: the layer-by-layer inference does not fit the GPU's free memory; the node networks "
+                   "run through the fused kernels (as with --fused)\n");
     run = std::move(fgn);
   } else if (resuming) {
     run = std::make_unique<MpsRunner>(o.timing, o.guard, ctx, scene, resumed.state);
@@ -688,7 +692,7 @@ void add_simulate_command(CLI::App& app) {
                 "Slow particles faster than solver.max_speed to it (reported) instead of stopping the run");
   cmd->add_flag("--fused", opts->fused,
                 "FGN on the GPU: run the node networks through the fused kernels, which hold about half the device "
-                "memory of the layer-by-layer inference and take 5-10 % longer on an H100");
+                "memory of the layer-by-layer inference but take longer (taken without asking when only they fit)");
   cmd->add_flag("-q,--quiet", opts->quiet, "No progress output");
   cmd->callback([opts] {
     const int rc = run_simulation(*opts);

@@ -87,10 +87,14 @@ class FgnSolver {
 
   // On the GPU, runs the advection and pressure nets through the fused inference kernels
   // (fgn/nn/fused.hpp) where their configuration allows; off by default. No effect on the CPU.
+  // A solver whose layer-by-layer inference does not fit the GPU's free memory (memory_estimate.hpp)
+  // starts with the fused inference on (fused_for_memory()), and refuses to turn it off
+  // (OutOfDeviceMemory).
   void set_fused_inference(bool on);
   // Guard mode, as MpsSolver::set_guard.
   void set_guard(bool on);
   bool fused_inference() const;
+  bool fused_for_memory() const;
 
   void enable_timing(bool on);
   const StageTimer* timer() const;
