@@ -23,6 +23,7 @@ FGN_DEFINE_CUDA_FOR_EACH(fgn::detail::GatherFluidOp)
 FGN_DEFINE_CUDA_MAX(fgn::detail::HealthOp)
 FGN_DEFINE_CUDA_COUNT(fgn::detail::FlagCountOp)
 FGN_DEFINE_CUDA_COUNT(fgn::detail::ClampSpeedOp)
+FGN_DEFINE_CUDA_COUNT(fgn::detail::ContainOp)
 
 #include "fgn/detail/mps_cuda.hpp"
 

@@ -117,7 +117,7 @@ struct DistributedFgnSolver::Impl {
     } catch (const SimulationError& e) {
       failure = e.what();
     }
-    const StepHealth health = step_health(comm, next, scene.solver.max_speed, book->guard, !failure.empty());
+    const StepHealth health = step_health(comm, scene, next, scene.solver.max_speed, book->guard, !failure.empty());
     const double max_speed = health.max_speed;
     if (!health.ok)
       throw SimulationError(detail::concat("distributed FGN step ", steps + 1, ": ",

@@ -437,7 +437,7 @@ struct DistributedMpsSolver::Impl {
       owned[k].number_density = hnden[nb + k];
     }
     // Health over every rank: a bad step is undone on all of them.
-    const StepHealth health = step_health(comm, owned, scene.solver.max_speed, book->guard, false);
+    const StepHealth health = step_health(comm, scene, owned, scene.solver.max_speed, book->guard, false);
     const double max_speed = health.max_speed;
     if (!health.ok) {
       owned = before;

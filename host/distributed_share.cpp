@@ -193,14 +193,28 @@ void DistributedBookkeeping::count(dist::StepStats& st, const RankShare& share, 
   st.drained = drained_;
   st.emitted = emitters_ ? emitters_->emitted() : 0;
   st.clamped = health.clamped;
+  st.contained = health.contained;
   st.rebalances = share.rebalances;
 }
 
-StepHealth step_health(const dist::Communicator& comm, std::vector<dist::Particle>& fluid, float limit, bool guard,
-                       bool failed) {
+StepHealth step_health(const dist::Communicator& comm, const Scene& scene, std::vector<dist::Particle>& fluid,
+                       float limit, bool guard, bool failed) {
+  StepHealth h;
+  detail::ContainOp walls{};
+  if (FluidBookkeeping::container_walls(scene, walls)) {  // the same on every rank: the sum is collective
+    std::uint64_t contained = 0;
+    if (!failed) {
+      for (dist::Particle& q : fluid) {
+        walls.x = &q.x;
+        walls.u = &q.u;
+        walls.first = 0;
+        contained += walls(0);
+      }
+    }
+    h.contained = comm.sum(contained);
+  }
   float speed = 0.f;  // +inf for a non-finite state
   for (const dist::Particle& q : fluid) speed = std::max(speed, detail::HealthOp{&q.x, &q.u, 0}(0));
-  StepHealth h;
   h.max_speed = comm.max(failed ? static_cast<double>(INFINITY) : static_cast<double>(speed));
   if (h.max_speed <= static_cast<double>(limit)) return h;
   h.ok = guard && std::isfinite(h.max_speed);

@@ -76,10 +76,11 @@ class RankShare {
 struct StepHealth {
   double max_speed = 0;
   std::uint64_t clamped = 0;
+  std::uint64_t contained = 0;  // put back from inside the scene's container walls first
   bool ok = true;
 };
-StepHealth step_health(const dist::Communicator& comm, std::vector<dist::Particle>& fluid, float limit, bool guard,
-                       bool failed);
+StepHealth step_health(const dist::Communicator& comm, const Scene& scene, std::vector<dist::Particle>& fluid,
+                       float limit, bool guard, bool failed);
 
 // What both distributed solvers do to the fluid besides the physics, as FluidBookkeeping does in one
 // process: removal from the domain and drainage by the sinks on its schedule, the emitters, guard

@@ -140,6 +140,7 @@ struct FgnSolver::Impl {
     if (share) share_boundary(*share);
     book.set_removed(removed);
     book.set_sources(scene, start_step);
+    if (!share) book.set_container(scene);  // a rank's share: the distributed solver keeps the walls
     stats.step = steps;
     stats.removed = removed;
     place_boundary(steps);
@@ -281,6 +282,7 @@ struct FgnSolver::Impl {
     stats.emitted = book.emitted();
     stats.drained = book.drained();
     stats.clamped = book.clamped_last();
+    stats.contained = book.contained_last();
   }
 };
 

@@ -16,6 +16,7 @@ FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::ScatterKeptOp)
 FGN_DECLARE_CUDA_FOR_EACH(fgn::detail::GatherFluidOp)
 FGN_DECLARE_CUDA_MAX(fgn::detail::HealthOp)
 FGN_DECLARE_CUDA_COUNT(fgn::detail::ClampSpeedOp)
+FGN_DECLARE_CUDA_COUNT(fgn::detail::ContainOp)
 
 namespace fgn {
 
@@ -42,7 +43,7 @@ FluidBookkeeping::FluidBookkeeping(Context& ctx, ParticleSet& ps)
       keep_(ctx.space()),
       slot_(ctx.space()),
       map_(ctx.space()),
-      info_(2, ctx.space()) {}
+      info_(3, ctx.space()) {}
 
 // New fluid row k takes old row map[k] (compaction or reordering).
 void FluidBookkeeping::gather(const std::uint32_t* map, std::size_t count) {
@@ -167,7 +168,27 @@ void FluidBookkeeping::restore() {
   ctx_.synchronize();
 }
 
+bool FluidBookkeeping::container_walls(const Scene& scene, detail::ContainOp& op) {
+  const Container& c = scene.container;
+  if (!c.present || c.motion.moves()) return false;
+  op.lo = c.interior.min;
+  op.hi = c.interior.max;
+  op.margin = 0.5f * scene.physics.l0;  // the stress suite's "through a wall" (fgn/stress.hpp)
+  op.band = (static_cast<float>(c.wall_layers + c.dummy_layers) + 0.5f) * scene.physics.l0;
+  op.open_top = c.open_top;
+  return true;
+}
+
+void FluidBookkeeping::set_container(const Scene& scene) { contain_ = container_walls(scene, walls_); }
+
 void FluidBookkeeping::health_async() {
+  if (contain_) {
+    detail::ContainOp op = walls_;
+    op.x = ps_.position.data();
+    op.u = ps_.velocity.data();
+    op.first = static_cast<std::uint32_t>(ps_.fluid_begin());
+    detail::parallel_count(ctx_, ps_.fluid_count(), op, info_.data() + 2);
+  }
   detail::parallel_max(ctx_, ps_.fluid_count(),
                        detail::HealthOp{ps_.position.data(), ps_.velocity.data(),
                                         static_cast<std::uint32_t>(ps_.fluid_begin())},
@@ -175,10 +196,13 @@ void FluidBookkeeping::health_async() {
 }
 
 float FluidBookkeeping::read_health(std::uint32_t* extra) {
-  auto* staged = static_cast<std::uint32_t*>(ctx_.host_staging(2 * sizeof(std::uint32_t)));
-  detail::copy_bytes(staged, MemorySpace::host, info_.data(), ctx_.space(), 2 * sizeof(std::uint32_t), ctx_.stream());
+  const std::size_t words = contain_ ? 3 : 2;  // [2]: the walls' count, written only when they are kept
+  auto* staged = static_cast<std::uint32_t*>(ctx_.host_staging(words * sizeof(std::uint32_t)));
+  detail::copy_bytes(staged, MemorySpace::host, info_.data(), ctx_.space(), words * sizeof(std::uint32_t), ctx_.stream());
   ctx_.synchronize();
   if (extra) *extra = staged[1];
+  contained_last_ = contain_ ? staged[2] : 0u;
+  contained_total_ += contained_last_;
   return float_from_bits(staged[0]);
 }
 

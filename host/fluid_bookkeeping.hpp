@@ -1,6 +1,7 @@
 // What both solvers do to their fluid particles besides the physics: a copy of the state before each
 // step (so a failing step can be undone), removal of particles that left the domain, reordering by
-// cell (so neighbour gathers stay local), and the health check after a step. Private to host/.
+// cell (so neighbour gathers stay local), the container's walls kept, and the health check after a
+// step. Private to host/.
 #pragma once
 
 #include <cstdint>
@@ -13,6 +14,7 @@
 #include "fgn/particles.hpp"
 #include "fgn/scene.hpp"
 #include "emitter_schedule.hpp"
+#include "fgn/detail/particle_ops.hpp"
 
 namespace fgn {
 
@@ -34,10 +36,20 @@ class FluidBookkeeping {
   // Before step `steps` (0-based): removal and reordering when due, the emitters' layers due by
   // the step's start time and the inflow buffer (EmitterSchedule), then the snapshot.
   void begin_step(std::int64_t steps, const Aabb& domain, CellGrid& fluid_grid);
-  // Enqueues the health value (largest fluid speed, +inf for non-finite state) into device memory.
+  // The scene's container walls are kept (detail::ContainOp) after each step, when the scene has a
+  // static container. Off until called.
+  void set_container(const Scene& scene);
+  // The walls' geometry of a scene's static container in `op` (its particle pointers left alone);
+  // false when the scene has none (no container, or a moving one).
+  static bool container_walls(const Scene& scene, detail::ContainOp& op);
+  // Enqueues the walls' keeping (when set) and then the health value (largest fluid speed, +inf for
+  // non-finite state) into device memory.
   void health_async();
   // Reads it (synchronises). `extra` is a second uint32 the caller had enqueued into extra_slot().
   float read_health(std::uint32_t* extra = nullptr);
+  // Particles put back from inside a container wall after the last step, and in all steps so far.
+  std::uint32_t contained_last() const { return contained_last_; }
+  std::uint64_t contained_total() const { return contained_total_; }
   std::uint32_t* extra_slot() { return info_.data() + 1; }
   // Throws SimulationError after restoring the snapshot when the step went bad. In guard mode a
   // finite state with particles faster than `limit` is kept, those particles slowed to `limit`.
@@ -81,6 +93,10 @@ class FluidBookkeeping {
   bool guard_ = false;
   std::uint32_t clamped_last_ = 0;
   std::uint64_t clamped_total_ = 0;
+  bool contain_ = false;
+  detail::ContainOp walls_{};
+  std::uint32_t contained_last_ = 0;
+  std::uint64_t contained_total_ = 0;
 };
 
 }  // namespace fgn

@@ -116,6 +116,7 @@ struct MpsSolver::Impl {
                 "solver.mps.re_number_density must not exceed solver.mps.re_laplacian");
     book.set_removed(removed);
     book.set_sources(scene, start_step);
+    book.set_container(scene);
     stats.step = steps;
     stats.removed = removed;
 
@@ -256,6 +257,7 @@ struct MpsSolver::Impl {
     stats.emitted = book.emitted();
     stats.drained = book.drained();
     stats.clamped = book.clamped_last();
+    stats.contained = book.contained_last();
   }
 };
 

@@ -1,6 +1,6 @@
 // CPU twin of cuda/neighbor_search_cuda.cu: the same cell keys, the same stable order (a counting sort
-// gives the permutation the GPU's stable radix sort gives), the same cells, predicate and order of
-// entries as the walk both share (detail::for_each_neighbor).
+// gives the permutation the GPU's sorts, by counting or by radix sort, give), the same cells,
+// predicate and order of entries as the walk both share (detail::for_each_neighbor).
 #include <algorithm>
 #include <cstring>
 #include <exception>

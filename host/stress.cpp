@@ -158,6 +158,7 @@ void roll(Solver& solver, Observer& obs, std::int64_t steps, std::int64_t check_
     }
     seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     ++run.steps_done;
+    run.contained += solver.last_stats().contained;
     obs.track(solver.particles(), solver.time());
     if ((s + 1) % check_every == 0 || s + 1 == steps) take();
   }

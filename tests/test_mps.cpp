@@ -1,6 +1,7 @@
 // MPS solver: physical properties (a tank at rest stays at rest with hydrostatic pressure), the pressure
 // solve meets its tolerance, the collision is order independent, failures stop the run with the last
-// good state, particles leaving the domain are removed and counted, and CPU and CUDA agree.
+// good state, particles leaving the domain are removed and counted, a particle pushed into a
+// container wall is put back and counted, and CPU and CUDA agree.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -11,6 +12,7 @@
 #include <numeric>
 
 #include "fgn/context.hpp"
+#include "fgn/detail/particle_ops.hpp"
 #include "fgn/mps.hpp"
 #include "fgn/scene.hpp"
 #include "test_util.hpp"
@@ -231,6 +233,84 @@ TEST(Mps, ParticlesLeavingTheDomainAreRemovedAndCounted) {
   const auto& st = run.solver.last_stats();
   EXPECT_EQ(st.removed + run.solver.particles().fluid_count(), n0);
   EXPECT_GT(st.removed, 0u);
+}
+
+// The walls' keeping, particle by particle: an interior [0, 1]³ with l0 = 0.05 (margin l0/2, the
+// wall and dummy layers 4.5 l0 deep).
+TEST(Mps, ContainOpPutsParticlesInsideAWallBackOnItsFace) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  struct Case {
+    const char* what;
+    bool open_top;
+    Vec3 x, u;
+    bool moved;
+    Vec3 x_after, u_after;
+  };
+  const std::vector<Case> cases{
+      {"inside", true, {0.5f, 0.5f, 0.5f}, {-1, 0, 0}, false, {0.5f, 0.5f, 0.5f}, {-1, 0, 0}},
+      {"within the margin", true, {-0.02f, 0.5f, 0.5f}, {-1, 0, 0}, false, {-0.02f, 0.5f, 0.5f}, {-1, 0, 0}},
+      {"in the -x wall, moving out", true, {-0.06f, 0.5f, 0.5f}, {-2, 1, 3}, true, {0, 0.5f, 0.5f}, {0, 1, 3}},
+      {"in the +x wall, moving in", true, {1.06f, 0.5f, 0.5f}, {-2, 0, 0}, true, {1, 0.5f, 0.5f}, {-2, 0, 0}},
+      {"in a corner of the floor", true, {-0.1f, 1.1f, -0.03f}, {-1, 1, -1}, true, {0, 1, 0}, {0, 0, 0}},
+      {"beyond the layers", true, {-0.3f, 0.5f, 0.5f}, {-1, 0, 0}, false, {-0.3f, 0.5f, 0.5f}, {-1, 0, 0}},
+      {"above an open top, over a side wall", true, {1.1f, 0.5f, 1.05f}, {1, 0, 0}, false, {1.1f, 0.5f, 1.05f}, {1, 0, 0}},
+      {"in a lid", false, {0.5f, 0.5f, 1.1f}, {0, 0, 2}, true, {0.5f, 0.5f, 1}, {0, 0, 0}},
+      {"above an open top", true, {0.5f, 0.5f, 1.1f}, {0, 0, 2}, false, {0.5f, 0.5f, 1.1f}, {0, 0, 2}},
+      {"not finite", true, {nan, 0.5f, 0.5f}, {0, 0, 0}, false, {nan, 0.5f, 0.5f}, {0, 0, 0}},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.what);
+    Vec3 x = c.x, u = c.u;
+    const detail::ContainOp op{{0, 0, 0}, {1, 1, 1}, 0.025f, 0.225f, c.open_top, &x, &u, 0};
+    EXPECT_EQ(op(0), c.moved ? 1u : 0u);
+    for (int a = 0; a < 3; ++a) {
+      const float* xa = &x.x;
+      const float* xe = &c.x_after.x;
+      const float* ua = &u.x;
+      const float* ue = &c.u_after.x;
+      if (std::isnan(xe[a])) {
+        EXPECT_TRUE(std::isnan(xa[a]));
+      } else {
+        EXPECT_EQ(xa[a], xe[a]) << "axis " << a;
+      }
+      EXPECT_EQ(ua[a], ue[a]) << "axis " << a;
+    }
+  }
+}
+
+// A fluid particle placed inside the tank's -x wall, between its two wall layers and moving out, is
+// put back on the wall's face by the next step and counted; the others are not touched by it.
+TEST(Mps, ParticleInsideAWallIsPutBackAndCounted) {
+  const Scene s = scene_from(dam_json);
+  const float l0 = s.physics.l0, face = s.container.interior.min.x;
+  HostParticles p = build_particles(s);
+  std::size_t k = p.size();
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (p.kind[i] == ParticleKind::fluid && p.position[i].x < face + l0) {  // a particle next to the -x wall
+      k = i;
+      break;
+    }
+  ASSERT_LT(k, p.size());
+  p.position[k].x = face - l0;  // between the first and the second wall layer
+  p.velocity[k] = {-0.5f, 0.f, 0.f};
+  Context ctx(Backend::cpu);
+  MpsSolver solver(ctx, s, p);
+  solver.step();
+  EXPECT_EQ(solver.last_stats().contained, 1u);
+  const ParticleSet& ps = solver.particles();
+  const auto x = ps.position.to_host(), u = ps.velocity.to_host();
+  const auto id = ps.id.to_host();
+  bool found = false;
+  for (std::size_t i = ps.fluid_begin(); i < ps.size(); ++i) {
+    EXPECT_GE(x[i].x, face - 0.5f * l0) << "fluid particle " << id[i] << " is inside the -x wall";
+    if (id[i] != static_cast<std::uint32_t>(k)) continue;
+    found = true;
+    EXPECT_EQ(x[i].x, face);
+    EXPECT_GE(u[i].x, 0.f);
+  }
+  EXPECT_TRUE(found);
+  for (int i = 0; i < 20; ++i) solver.step();  // back among the fluid, it stays out of the wall
+  EXPECT_EQ(solver.last_stats().contained, 0u);
 }
 
 // ---- CUDA against CPU -----------------------------------------------------------------------------

@@ -61,6 +61,7 @@ TEST(Stress, RolloutOfATankPassesWithConsistentChecks) {
   for (std::size_t k = 0; k < r.checks.size(); ++k) EXPECT_EQ(r.checks[k].step, static_cast<std::int64_t>(10 * k));
   EXPECT_TRUE(r.count_conserved);
   EXPECT_EQ(r.max_outside, 0u);
+  EXPECT_EQ(r.contained, 0u);  // nothing entered a wall, so nothing was put back
   // A collapsing column loses potential energy: it turns into motion and is dissipated, never made.
   EXPECT_LT(r.energy_growth, 0.01);
   EXPECT_EQ(r.verdict(StressBounds{}), "pass");

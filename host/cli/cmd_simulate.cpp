@@ -84,6 +84,29 @@ void write_state(TrajectoryWriter& writer, const ParticleSet& ps, std::int64_t s
                      moving ? Span<const Vec3>(x.data(), ps.boundary_count()) : Span<const Vec3>());
 }
 
+// Fluid particles the solvers put back from inside the container's walls (detail::ContainOp): said
+// when it first happens, counted for the summary.
+struct ContainedCount {
+  std::uint64_t particles = 0;
+  std::int64_t steps = 0;
+  void add(std::int64_t step, std::uint64_t n, bool say) {
+    if (n == 0) return;
+    if (particles == 0 && say)
+      std::fprintf(stderr,
+                   "\nfgn simulate: step %lld found %llu fluid particle%s inside the container's walls, put back on the "
+                   "wall's face (counted in the step log's contained column)\n",
+                   static_cast<long long>(step), static_cast<unsigned long long>(n), n == 1 ? "" : "s");
+    particles += n;
+    ++steps;
+  }
+  void summary() const {
+    if (particles > 0)
+      std::fprintf(stderr, "  walls: %llu particle%s put back from inside the container's walls in %lld step%s\n",
+                   static_cast<unsigned long long>(particles), particles == 1 ? "" : "s", static_cast<long long>(steps),
+                   steps == 1 ? "" : "s");
+  }
+};
+
 // What the loop needs of a solver; one adapter per solver.
 struct Runner {
   virtual ~Runner() = default;
@@ -100,6 +123,7 @@ struct Runner {
   virtual std::string summary() const = 0;
   virtual const StageTimer* timer() const = 0;
   virtual std::uint32_t clamped() const = 0;
+  virtual std::uint32_t contained() const = 0;
   virtual SolverState state() const = 0;
 };
 
@@ -114,6 +138,7 @@ struct SolverRunner : Runner {
   }
   SolverState state() const override { return s.state(); }
   std::uint32_t clamped() const override { return s.last_stats().clamped; }
+  std::uint32_t contained() const override { return s.last_stats().contained; }
   const ParticleSet& particles() const override { return s.particles(); }
   std::int64_t steps_taken() const override { return s.steps_taken(); }
   double time() const override { return s.time(); }
@@ -138,13 +163,13 @@ struct MpsRunner : SolverRunner<MpsSolver> {
   }
   const char* log_header() const override {
     return "step,time_s,cg_iterations,cg_converged,cg_residual,cg_relative_residual,unknowns,max_speed,fluid,removed,"
-           "clamped,emitted,drained";
+           "clamped,contained,emitted,drained";
   }
   void log_row(std::FILE* f) const override {
     const MpsStepStats& st = s.last_stats();
-    std::fprintf(f, "%lld,%.6f,%d,%d,%.6e,%.6e,%u,%.6g,%zu,%zu,%u,%zu,%zu\n", static_cast<long long>(st.step), s.time(),
-                 st.cg_iterations, st.cg_converged ? 1 : 0, st.cg_residual, st.cg_relative_residual, st.unknowns,
-                 st.max_speed, st.fluid, st.removed, st.clamped, st.emitted, st.drained);
+    std::fprintf(f, "%lld,%.6f,%d,%d,%.6e,%.6e,%u,%.6g,%zu,%zu,%u,%u,%zu,%zu\n", static_cast<long long>(st.step),
+                 s.time(), st.cg_iterations, st.cg_converged ? 1 : 0, st.cg_residual, st.cg_relative_residual,
+                 st.unknowns, st.max_speed, st.fluid, st.removed, st.clamped, st.contained, st.emitted, st.drained);
   }
   std::string progress() const override {
     std::ostringstream d;
@@ -164,13 +189,13 @@ struct FgnRunner : SolverRunner<FgnSolver> {
   using SolverRunner::SolverRunner;
   void step() override { s.step(); }
   const char* log_header() const override {
-    return "step,time_s,collision_pairs,pressure_nodes,max_speed,fluid,removed,clamped,emitted,drained";
+    return "step,time_s,collision_pairs,pressure_nodes,max_speed,fluid,removed,clamped,contained,emitted,drained";
   }
   void log_row(std::FILE* f) const override {
     const FgnStepStats& st = s.last_stats();
-    std::fprintf(f, "%lld,%.6f,%u,%u,%.6g,%zu,%zu,%u,%zu,%zu\n", static_cast<long long>(st.step), s.time(),
-                 st.collision_pairs, st.pressure_nodes, st.max_speed, st.fluid, st.removed, st.clamped, st.emitted,
-                 st.drained);
+    std::fprintf(f, "%lld,%.6f,%u,%u,%.6g,%zu,%zu,%u,%u,%zu,%zu\n", static_cast<long long>(st.step), s.time(),
+                 st.collision_pairs, st.pressure_nodes, st.max_speed, st.fluid, st.removed, st.clamped, st.contained,
+                 st.emitted, st.drained);
   }
   std::string progress() const override {
     std::ostringstream d;
@@ -274,12 +299,12 @@ struct DistributedRun {
   std::string solver_header;
 
   std::string log_header() const {
-    return "step,time_s," + solver_header + "max_speed,fluid,removed,clamped,emitted,drained,rebalances";
+    return "step,time_s," + solver_header + "max_speed,fluid,removed,clamped,contained,emitted,drained,rebalances";
   }
   std::string log_row() const {
     const dist::StepStats& st = stats();
     return detail::concat(st.step, ",", time(), ",", solver_columns(), st.max_speed, ",", st.fluid, ",", st.removed, ",",
-                          st.clamped, ",", st.emitted, ",", st.drained, ",", st.rebalances);
+                          st.clamped, ",", st.contained, ",", st.emitted, ",", st.drained, ",", st.rebalances);
   }
   std::string progress_detail() const {
     return detail::concat(solver_detail(), "max|u| ", stats().max_speed, " m/s, fluid ", stats().fluid);
@@ -389,12 +414,14 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
   Progress progress("step", scene.run.steps, o.quiet || comm.rank() != 0, run.steps_taken());
   std::uint64_t clamped = 0;
   std::int64_t clamped_steps = 0;
+  ContainedCount contained;
   int rc = 0;
   try {
     while (run.steps_taken() < scene.run.steps) {
       run.step();
       const std::int64_t step = run.steps_taken();
       if (comm.rank() == 0) std::fprintf(log.get(), "%s\n", run.log_row().c_str());
+      contained.add(step, run.stats().contained, !o.quiet && comm.rank() == 0);
       if (const std::uint64_t c = run.stats().clamped; c > 0) {
         if (clamped == 0 && comm.rank() == 0)
           std::fprintf(stderr, "\nfgn simulate: guard: step %lld left %llu particles faster than solver.max_speed = %g m/s;"
@@ -431,6 +458,7 @@ int run_distributed(const SimulateOptions& o, const Scene& scene, const std::str
     if (o.guard)
       std::fprintf(stderr, "  guard: %llu particle velocities slowed to %g m/s in %lld steps\n",
                    static_cast<unsigned long long>(clamped), scene.solver.max_speed, static_cast<long long>(clamped_steps));
+    contained.summary();
   }
   return rc;
 }
@@ -587,12 +615,14 @@ int run_simulation(const SimulateOptions& o) {
   float max_speed = 0.f;
   std::uint64_t clamped = 0;
   std::int64_t clamped_steps = 0;
+  ContainedCount contained;
   int rc = 0;
   try {
     while (run->steps_taken() < scene.run.steps) {
       run->step();
       const std::int64_t step = run->steps_taken();
       max_speed = std::max(max_speed, run->max_speed());
+      contained.add(step, run->contained(), !o.quiet);
       if (run->clamped() > 0) {
         if (clamped == 0)
           std::fprintf(stderr, "\nfgn simulate: guard: step %lld left %u particles faster than solver.max_speed = %g m/s;"
@@ -646,6 +676,7 @@ int run_simulation(const SimulateOptions& o) {
     if (o.guard)
       std::fprintf(stderr, "  guard: %llu particle velocities slowed to %g m/s in %lld steps\n",
                    static_cast<unsigned long long>(clamped), scene.solver.max_speed, static_cast<long long>(clamped_steps));
+    contained.summary();
     if (const StageTimer* t = run->timer(); t && t->steps() > 0) {
       std::fprintf(stderr, "  time per step by stage (ms):");
       for (int k = 0; k < t->num_stages(); ++k)

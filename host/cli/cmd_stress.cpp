@@ -68,6 +68,7 @@ nlohmann::json run_json(const StressRun& r, const StressBounds& b) {
           {"removed", r.removed},
           {"max_outside", r.max_outside},
           {"max_over_top", r.max_over_top},
+          {"contained", r.contained},
           {"max_speed", r.max_speed},
           {"energy_growth", r.energy_growth},
           {"energy_checked", r.energy_checked},
@@ -78,8 +79,9 @@ nlohmann::json run_json(const StressRun& r, const StressBounds& b) {
 }
 
 std::string table_header() {
-  return "| scene | solver | dt [ms] | steps | fluid (start → end, removed) | through walls | over the top | max speed [m/s] | "
-         "energy growth | bulk density dev. (max) | ms/step | result |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  return "| scene | solver | dt [ms] | steps | fluid (start → end, removed) | through walls | put back from walls | "
+         "over the top | max speed [m/s] | energy growth | bulk density dev. (max) | ms/step | result |\n"
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
 }
 
 std::string table_row(const StressRun& r, const StressBounds& b) {
@@ -88,7 +90,8 @@ std::string table_row(const StressRun& r, const StressBounds& b) {
   if (!r.stable) result += " (" + r.failure + ")";
   return "| " + r.scene + " | " + r.solver + " | " + num(1e3 * r.dt) + " | " + steps + " | " +
          std::to_string(r.fluid_initial) + " → " + std::to_string(r.fluid_final) + ", " + std::to_string(r.removed) +
-         " | " + std::to_string(r.max_outside) + " | " + std::to_string(r.max_over_top) + " | " + num(r.max_speed) + " | " +
+         " | " + std::to_string(r.max_outside) + " | " + std::to_string(r.contained) + " | " +
+         std::to_string(r.max_over_top) + " | " + num(r.max_speed) + " | " +
          (r.energy_checked ? num(r.energy_growth, "%.4f") : std::string("n/a (moving walls)")) + " | " +
          num(r.max_interior_density_deviation, "%.4f") + " | " +
          num(r.steps_done ? 1e3 * r.seconds / static_cast<double>(r.steps_done) : 0.0) + " | " + result + " |\n";
@@ -131,7 +134,9 @@ void run(const StressOptions& o) {
                    build_type() + " build, " + utc_timestamp() + "\n- model (FGN): " + model_name +
                    "\n- pass: stable (no non-finite value, no particle faster than solver.max_speed), no fluid particle "
                    "beyond a container wall (more than l0/2 outside its interior) that had not been above the walls' top of an "
-                   "open container (those splashed over the walls: 'over the top', tracked every step, not a failure), "
+                   "open container (those splashed over the walls: 'over the top', tracked every step, not a failure; "
+                   "those the solvers found inside a wall's layers and put back on its face: 'put back from walls', "
+                   "counted over all steps, not a failure), "
                    "fluid + removed = initial fluid + emitted, "
                    "energy growth ≤ " + num(bounds.energy_growth) + " (fluid energy per unit mass Σ(½|u|² − g·x) above "
                    "its start, as a fraction of N |g| h̄, h̄ the mean initial height above the floor; compared while "

@@ -65,6 +65,7 @@ struct StepStats {
   std::uint64_t drained = 0;    // of the removed, those taken out by sinks
   std::uint64_t emitted = 0;    // let in by emitters since the start
   std::uint64_t clamped = 0;    // guard mode: particles slowed to solver.max_speed after this step
+  std::uint64_t contained = 0;  // particles put back from inside a container wall after this step
   std::uint64_t rebalances = 0; // of the slabs, since the solver was made (its first included)
 };
 

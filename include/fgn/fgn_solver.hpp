@@ -28,6 +28,7 @@ struct FgnStepStats {
   std::size_t fluid = 0, removed = 0;
   std::size_t emitted = 0, drained = 0;  // let in by emitters, taken out by sinks (of removed)
   std::uint32_t clamped = 0;           // guard mode: particles slowed to solver.max_speed after this step
+  std::uint32_t contained = 0;         // particles put back from inside a container wall after this step
 };
 
 enum FgnStage : int {

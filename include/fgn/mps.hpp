@@ -32,6 +32,7 @@ struct MpsStepStats {
   std::size_t emitted = 0;         // fluid particles let in by emitters since the start
   std::size_t drained = 0;         // of the removed, those taken out by sinks
   std::uint32_t clamped = 0;       // guard mode: particles slowed to solver.max_speed after this step
+  std::uint32_t contained = 0;     // particles put back from inside a container wall after this step
 };
 
 // Stages of a step, for timing (the paper's Table 5 breakdown).

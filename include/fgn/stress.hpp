@@ -58,6 +58,7 @@ struct StressRun {
   std::size_t fluid_initial = 0, fluid_final = 0, removed = 0;
   std::size_t max_outside = 0;    // worst check
   std::size_t max_over_top = 0;   // worst check (splashes over an open top; not a failure)
+  std::uint64_t contained = 0;    // put back from inside a container wall by the solvers, all steps
   double max_speed = 0;
   double energy_growth = 0;       // max over checks of (E − E0) / (N |g| h̄)
   bool energy_checked = true;     // false where moving boundaries do work on the fluid (no bound then)

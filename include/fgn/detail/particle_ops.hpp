@@ -1,6 +1,6 @@
 // Operations on the fluid part of a particle set shared by the solvers: health check, removal of
-// particles that left the domain or entered a sink, reordering by cell, inflow from emitters. Fluid
-// row r ↔ particle first + r.
+// particles that left the domain or entered a sink, reordering by cell, inflow from emitters, the
+// container's walls kept. Fluid row r ↔ particle first + r.
 #pragma once
 
 #include <cmath>
@@ -153,6 +153,52 @@ struct ClampSpeedOp {
     const float s = m * std::sqrt(norm2(w));
     if (!(s > limit)) return 0u;
     u[first + r] = (limit / std::sqrt(norm2(w))) * w;
+    return 1u;
+  }
+};
+
+// The container's walls kept: a fluid particle found inside a wall, more than `margin` past the
+// interior [lo, hi] (the fluid region's faces) along an axis but within the wall and dummy layers
+// (`band` past it on every axis; the side walls of an open top only below the interior's top), is
+// put back on that face with its velocity into the wall removed; 1 when it was. A particle outside
+// the layers' outer box (splashed over an open top, or beyond the walls) is left alone, as is every
+// particle within the margin: the MPS gradient can push a particle into the wall layers, where the
+// dummies' zero pressure lets nothing push it back (bench/RESULTS.md, the water fall's leak).
+struct ContainOp {
+  Vec3 lo, hi;
+  float margin, band;
+  bool open_top;
+  Vec3* x;
+  Vec3* u;
+  std::uint32_t first;
+  FGN_HD static bool put_back(float& p, float& v, float lo_face, float hi_face, float margin) {
+    if (p < lo_face - margin) {
+      p = lo_face;
+      v = std::fmax(v, 0.f);
+      return true;
+    }
+    if (p > hi_face + margin) {
+      p = hi_face;
+      v = std::fmin(v, 0.f);
+      return true;
+    }
+    return false;
+  }
+  FGN_HD std::uint32_t operator()(std::uint32_t r) const {
+    Vec3 p = x[first + r];
+    const bool in_layers = p.x >= lo.x - band && p.x <= hi.x + band && p.y >= lo.y - band && p.y <= hi.y + band &&
+                           p.z >= lo.z - band && (open_top || p.z <= hi.z + band);
+    if (!in_layers) return 0u;  // NaN included
+    Vec3 v = u[first + r];
+    bool moved = false;
+    if (!open_top || p.z < hi.z) {
+      moved |= put_back(p.x, v.x, lo.x, hi.x, margin);
+      moved |= put_back(p.y, v.y, lo.y, hi.y, margin);
+    }
+    moved |= put_back(p.z, v.z, lo.z, open_top ? INFINITY : hi.z, margin);
+    if (!moved) return 0u;
+    x[first + r] = p;
+    u[first + r] = v;
     return 1u;
   }
 };
