@@ -26,6 +26,7 @@ struct StressOptions {
   std::vector<std::string> scenes;
   std::string out = "stress-results", backend = "auto", model, solver = "both";
   std::int64_t steps = 0, check_every = 0;
+  double dt = 0;  // the long rollouts' and hard cases' time step (0: each scene's own)
   bool quick = false, quiet = false, guard = false;
 };
 
@@ -166,6 +167,8 @@ void run(const StressOptions& o) {
     const std::int64_t every = o.check_every > 0 ? o.check_every : (o.quick ? 25 : 100);
     md += "## Long rollouts (" + std::to_string(steps) + " steps, checked every " + std::to_string(every) + ")\n\n" + table_header();
     report["long"] = nlohmann::json::array();
+    if (o.dt > 0)
+      for (Scene& sc : scenes) sc.physics.dt = static_cast<float>(o.dt);
     for (const Scene& sc : scenes)
       for (const StressSolver& s : solvers) {
         if (!runs_here(s, sc)) {
@@ -206,7 +209,8 @@ void run(const StressOptions& o) {
     md += "\n" + largest + "\n";
   }
   if (has("hard")) {
-    const Scene base = o.quick ? small_tank() : load_scene(std::string(source_dir()) + "/scenes/dam_collapse_4k.json");
+    Scene base = o.quick ? small_tank() : load_scene(std::string(source_dir()) + "/scenes/dam_collapse_4k.json");
+    if (o.dt > 0) base.physics.dt = static_cast<float>(o.dt);
     const std::int64_t steps = o.steps > 0 ? o.steps : (o.quick ? 30 : 500);
     md += "## Hard cases (" + std::to_string(steps) + " steps each, built in " + base.name + "'s container)\n\n";
     report["hard"] = nlohmann::json::array();
@@ -257,6 +261,8 @@ void add_stress_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--steps", o->steps, "Steps per long rollout (default 10000) or hard case (default 500)")->check(CLI::PositiveNumber);
   cmd->add_option("--check-every", o->check_every, "Steps between checks of a long rollout (default 100)")->check(CLI::PositiveNumber);
+  cmd->add_option("--dt", o->dt, "Time step (s) of the long rollouts and the hard cases (default: each scene's own)")
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("--guard", o->guard, "Guard mode: slow runaway particles instead of stopping");
   cmd->add_flag("--quick", o->quick, "A small tank, few steps (tests the command)");
   cmd->add_option("-o,--out", o->out, "Results folder")->capture_default_str();

@@ -105,6 +105,8 @@ grep -q "initial collapse" validate.md || fail "validate dam-break printed no in
 "$fgn" stress hard --quick --steps 5 --backend cpu -o stress --quiet
 grep -q "single_particle" stress/stress.md && [ -s stress/stress.json ] || fail "stress wrote no report"
 grep -q "| small_tank_single_particle | FGN | 2 | 5 |" stress/stress.md || fail "stress: a lone particle did not run its 5 steps"
+"$fgn" stress hard --quick --steps 5 --dt 0.001 --solver mps --backend cpu -o stress_dt1 --quiet
+grep -q "| small_tank_single_particle | MPS | 1 | 5 |" stress_dt1/stress.md || fail "stress --dt 0.001: the hard cases did not run at 1 ms"
 
 # Bad input: exit status 2 and the file and key named.
 expect_error "missing.json" "$fgn" simulate missing.json --backend cpu -o bad.h5
