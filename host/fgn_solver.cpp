@@ -104,7 +104,7 @@ struct FgnSolver::Impl {
 
   Impl(Context& context, const Scene& s, ParticleSet particles, const nn::FgnModel& model,
        const LatticeConstants& lat, const Aabb& dom, std::int64_t start_step, std::size_t removed,
-       const BoundaryShare* share = nullptr)
+       bool fused_only_fits, const BoundaryShare* share = nullptr)
       : ctx(context),
         scene(s),
         lattice(lat),
@@ -132,11 +132,13 @@ struct FgnSolver::Impl {
         carry(context.space()),
         book(context, ps),
         moving(share ? MovingBoundary(context) : MovingBoundary(context, s, ps)),
+        fused_for_memory(fused_only_fits),
         steps(start_step) {
     // Inference needs the graphs' transposes only for GCN's message function.
     graph1.with_transpose = nn::forward_needs_transpose(adv.model.config);
     pairs.with_transpose = nn::forward_needs_transpose(col.model.config);
     graph2.with_transpose = nn::forward_needs_transpose(prs.model.config);
+    if (fused_for_memory) use_fused(true);
     if (share) share_boundary(*share);
     book.set_removed(removed);
     book.set_sources(scene, start_step);
@@ -164,6 +166,11 @@ struct FgnSolver::Impl {
     const Span<const Vec3> boundary(ps.position.data(), ps.boundary_count());
     builder.set_boundary(ctx, boundary);
     boundary_grid.bin_async(ctx, boundary, 0);
+  }
+
+  // The node networks on the fused GPU kernels where their configuration has them (the CPU: never).
+  void use_fused(bool on) {
+    for (NetRun* r : {&adv, &prs}) r->fused = on && ctx.is_cuda() && nn::fused_inference_supported(r->model.config);
   }
 
   void mark(int stage) {
@@ -295,11 +302,7 @@ FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const HostParticles& init
                                          : initial_lattice_constants(initial, scene.physics.l0,
                                                                      scene.solver.mps.re_number_density,
                                                                      scene.solver.mps.re_laplacian),
-                                 scene_domain(scene, initial), 0, 0, share);
-  if (fused) {
-    set_fused_inference(true);
-    impl_->fused_for_memory = true;
-  }
+                                 scene_domain(scene, initial), 0, 0, fused, share);
 }
 
 FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const SolverState& state, const nn::FgnModel& model,
@@ -308,11 +311,7 @@ FgnSolver::FgnSolver(Context& ctx, const Scene& scene, const SolverState& state,
   check_solver_state(state, "FGN solver state");
   const bool fused = fgn_needs_fused_inference(ctx, scene, state.particles.counts(), state.step, can_fuse(model));
   impl_ = std::make_unique<Impl>(ctx, scene, particle_set_from(state, ctx.space()), model, state.lattice,
-                                 state.domain, state.step, state.removed);
-  if (fused) {
-    set_fused_inference(true);
-    impl_->fused_for_memory = true;
-  }
+                                 state.domain, state.step, state.removed, fused);
 }
 
 SolverState FgnSolver::state() const {
@@ -348,12 +347,10 @@ const StageTimer* FgnSolver::timer() const { return impl_->timer.get(); }
 void FgnSolver::set_guard(bool on) { impl_->book.set_guard(on); }
 void FgnSolver::set_fused_inference(bool on) {
   if (!on && impl_->fused_for_memory)
-    throw OutOfDeviceMemory(detail::concat(
-        impl_->scene.source.empty() ? impl_->scene.name : impl_->scene.source,
-        ": the FGN solver's layer-by-layer inference does not fit the GPU's free memory; it runs the fused "
-        "inference"));
-  for (NetRun* r : {&impl_->adv, &impl_->prs})
-    r->fused = on && impl_->ctx.is_cuda() && nn::fused_inference_supported(r->model.config);
+    throw OutOfDeviceMemory(detail::concat(impl_->scene.origin(),
+                                           ": the FGN solver's layer-by-layer inference does not fit the GPU's free "
+                                           "memory; it runs the fused inference"));
+  impl_->use_fused(on);
 }
 bool FgnSolver::fused_inference() const { return impl_->adv.fused || impl_->prs.fused; }
 bool FgnSolver::fused_for_memory() const { return impl_->fused_for_memory; }

@@ -179,11 +179,15 @@ bool FluidBookkeeping::container_walls(const Scene& scene, detail::ContainOp& op
   return true;
 }
 
-void FluidBookkeeping::set_container(const Scene& scene) { contain_ = container_walls(scene, walls_); }
+void FluidBookkeeping::set_container(const Scene& scene) {
+  detail::ContainOp op{};
+  walls_.reset();
+  if (container_walls(scene, op)) walls_ = op;
+}
 
 void FluidBookkeeping::health_async() {
-  if (contain_) {
-    detail::ContainOp op = walls_;
+  if (walls_) {
+    detail::ContainOp op = *walls_;
     op.x = ps_.position.data();
     op.u = ps_.velocity.data();
     op.first = static_cast<std::uint32_t>(ps_.fluid_begin());
@@ -196,12 +200,12 @@ void FluidBookkeeping::health_async() {
 }
 
 float FluidBookkeeping::read_health(std::uint32_t* extra) {
-  const std::size_t words = contain_ ? 3 : 2;  // [2]: the walls' count, written only when they are kept
+  const std::size_t words = walls_ ? 3 : 2;  // [2]: the walls' count, written only when they are kept
   auto* staged = static_cast<std::uint32_t*>(ctx_.host_staging(words * sizeof(std::uint32_t)));
   detail::copy_bytes(staged, MemorySpace::host, info_.data(), ctx_.space(), words * sizeof(std::uint32_t), ctx_.stream());
   ctx_.synchronize();
   if (extra) *extra = staged[1];
-  contained_last_ = contain_ ? staged[2] : 0u;
+  contained_last_ = walls_ ? staged[2] : 0u;
   contained_total_ += contained_last_;
   return float_from_bits(staged[0]);
 }

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -93,8 +94,7 @@ class FluidBookkeeping {
   bool guard_ = false;
   std::uint32_t clamped_last_ = 0;
   std::uint64_t clamped_total_ = 0;
-  bool contain_ = false;
-  detail::ContainOp walls_{};
+  std::optional<detail::ContainOp> walls_;  // the container's, when they are kept
   std::uint32_t contained_last_ = 0;
   std::uint64_t contained_total_ = 0;
 };

@@ -39,6 +39,29 @@ std::string gib(double bytes) {
   return b;
 }
 
+// The estimate with its margin, against the free memory.
+bool fits(const MemoryEstimate& e, std::size_t free_bytes) {
+  return margin * static_cast<double>(e.bytes) <= static_cast<double>(free_bytes);
+}
+
+// A run of `scene` on the GPU from `counts` after `start_step` steps: the fluid its emitters let in up
+// to the scene's run.steps, what a refusal names, and the device's free memory now.
+struct DeviceRun {
+  ParticleCounts at_end;
+  std::string what;
+  std::size_t free_bytes = 0, total_bytes = 0;
+};
+DeviceRun device_run(const Scene& scene, const ParticleCounts& counts, std::int64_t start_step) {
+  DeviceRun r;
+  r.at_end = counts;
+  r.at_end.fluid += emitted_in_steps(scene, scene.run.steps) - emitted_in_steps(scene, start_step);
+  r.what = scene.origin();
+  if (r.at_end.fluid > counts.fluid)
+    r.what += detail::concat(" (with the fluid its emitters let in by step ", scene.run.steps, ")");
+  detail::cuda::memory_info(r.free_bytes, r.total_bytes);
+  return r;
+}
+
 }  // namespace
 
 const char* to_string(SolverKind solver) {
@@ -65,8 +88,8 @@ MemoryEstimate estimate_memory(SolverKind solver, const ParticleCounts& counts, 
 }
 
 void require_memory(const MemoryEstimate& e, std::size_t free_bytes, std::size_t total_bytes, const std::string& what) {
+  if (fits(e, free_bytes)) return;
   const double need = margin * static_cast<double>(e.bytes);
-  if (need <= static_cast<double>(free_bytes)) return;
   throw OutOfDeviceMemory(detail::concat(
       what, ": too large for the GPU: the ", to_string(e.solver), " solver needs about ",
       gib(need), " for ", e.particles, " particles (", e.fluid, " fluid; estimate with a 25 % margin), and the GPU has ",
@@ -76,27 +99,20 @@ void require_memory(const MemoryEstimate& e, std::size_t free_bytes, std::size_t
 
 bool fgn_needs_fused_inference(const Context& ctx, const Scene& scene, const ParticleCounts& counts,
                                std::int64_t start_step, bool can_fuse) {
-  try {
-    require_device_memory(ctx, SolverKind::fgn, scene, counts, start_step);
-    return false;
-  } catch (const OutOfDeviceMemory&) {
-    if (!can_fuse) throw;
-  }
-  require_device_memory(ctx, SolverKind::fgn_fused, scene, counts, start_step);
+  if (ctx.backend() != Backend::cuda) return false;
+  const DeviceRun r = device_run(scene, counts, start_step);
+  const MemoryEstimate layers = estimate_memory(SolverKind::fgn, r.at_end, Backend::cuda);
+  if (fits(layers, r.free_bytes)) return false;
+  require_memory(can_fuse ? estimate_memory(SolverKind::fgn_fused, r.at_end, Backend::cuda) : layers, r.free_bytes,
+                 r.total_bytes, r.what);
   return true;
 }
 
 void require_device_memory(const Context& ctx, SolverKind solver, const Scene& scene, const ParticleCounts& counts,
                            std::int64_t start_step) {
   if (ctx.backend() != Backend::cuda) return;
-  ParticleCounts at_end = counts;
-  at_end.fluid += emitted_in_steps(scene, scene.run.steps) - emitted_in_steps(scene, start_step);
-  std::string what = scene.source.empty() ? scene.name : scene.source;
-  if (at_end.fluid > counts.fluid)
-    what += detail::concat(" (with the fluid its emitters let in by step ", scene.run.steps, ")");
-  std::size_t free_bytes = 0, total_bytes = 0;
-  detail::cuda::memory_info(free_bytes, total_bytes);
-  require_memory(estimate_memory(solver, at_end, Backend::cuda), free_bytes, total_bytes, what);
+  const DeviceRun r = device_run(scene, counts, start_step);
+  require_memory(estimate_memory(solver, r.at_end, Backend::cuda), r.free_bytes, r.total_bytes, r.what);
 }
 
 }  // namespace fgn

@@ -20,7 +20,7 @@ MovingBoundary::MovingBoundary(Context& ctx, const Scene& scene, std::size_t bou
   if (motions_.empty()) return;
   const BoundaryBodies bodies = build_boundary_bodies(scene);
   if (bodies.position.size() != boundary_count)
-    throw Error(detail::concat(scene.source.empty() ? scene.name : scene.source,
+    throw Error(detail::concat(scene.origin(),
                                ": moving boundaries: the particle set has ", boundary_count,
                                " boundary particles, the scene builds ", bodies.position.size()));
   reference_.copy_from_host(bodies.position.data(), bodies.position.size());

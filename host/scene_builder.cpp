@@ -103,7 +103,7 @@ class SceneBuilder {
  public:
   explicit SceneBuilder(const Scene& s)
       : scene_(s),
-        origin_(s.source.empty() ? s.name : s.source),
+        origin_(s.origin()),
         l0_(s.physics.l0),
         lattice_origin_{s.lattice_origin.x, s.lattice_origin.y, s.lattice_origin.z} {
     FGN_EXPECTS(s.physics.l0 > 0.f && std::isfinite(s.physics.l0), origin_, ": physics.l0: must be positive, got ",
@@ -572,7 +572,7 @@ HostParticles build_particles(const Scene& scene) {
     try {
       return load_npz_particles(*scene.particles_file);
     } catch (const Error& e) {
-      throw Error(detail::concat(scene.source.empty() ? scene.name : scene.source, ": particles_file: ", e.what()));
+      throw Error(detail::concat(scene.origin(), ": particles_file: ", e.what()));
     }
   }
   return SceneBuilder(scene).build();

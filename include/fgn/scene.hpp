@@ -172,6 +172,9 @@ struct Scene {
   // relative path in the file is resolved against the scene file's folder when the scene is read,
   // so this holds a path usable from the working directory.
   std::optional<std::string> particles_file;
+
+  // What messages about the scene name it by: its file, or its name when it was built in code.
+  const std::string& origin() const { return source.empty() ? name : source; }
 };
 
 // Moving boundaries: the container (when it moves) and then the moving obstacles in order are the
