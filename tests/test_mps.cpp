@@ -280,7 +280,7 @@ TEST(Mps, ContainOpPutsParticlesInsideAWallBackOnItsFace) {
 
 // A fluid particle placed inside the tank's -x wall, between its two wall layers and moving out, is
 // put back on the wall's face by the next step and counted; the others are not touched by it.
-TEST(Mps, ParticleInsideAWallIsPutBackAndCounted) {
+void expect_particle_in_wall_put_back(Backend backend) {
   const Scene s = scene_from(dam_json);
   const float l0 = s.physics.l0, face = s.container.interior.min.x;
   HostParticles p = build_particles(s);
@@ -293,7 +293,7 @@ TEST(Mps, ParticleInsideAWallIsPutBackAndCounted) {
   ASSERT_LT(k, p.size());
   p.position[k].x = face - l0;  // between the first and the second wall layer
   p.velocity[k] = {-0.5f, 0.f, 0.f};
-  Context ctx(Backend::cpu);
+  Context ctx(backend);
   MpsSolver solver(ctx, s, p);
   solver.step();
   EXPECT_EQ(solver.last_stats().contained, 1u);
@@ -311,6 +311,13 @@ TEST(Mps, ParticleInsideAWallIsPutBackAndCounted) {
   EXPECT_TRUE(found);
   for (int i = 0; i < 20; ++i) solver.step();  // back among the fluid, it stays out of the wall
   EXPECT_EQ(solver.last_stats().contained, 0u);
+}
+
+TEST(Mps, ParticleInsideAWallIsPutBackAndCounted) { expect_particle_in_wall_put_back(Backend::cpu); }
+
+TEST(MpsCuda, ParticleInsideAWallIsPutBackAndCounted) {
+  FGN_REQUIRE_CUDA();
+  expect_particle_in_wall_put_back(Backend::cuda);
 }
 
 // ---- CUDA against CPU -----------------------------------------------------------------------------
