@@ -1,6 +1,7 @@
 // Neighbour search per step on a cubic lattice at radius 2.1 l0: binning (cell keys, sort by
 // counting or by radix sort, cell starts) and the CSR list (on the GPU in one pass, or in three: count, scan, fill; large query sets
-// always in three, a thread per query: detail::thread_walk_min_queries). Each timed
+// always in three, a thread per query: detail::thread_walk_min_queries; the WarpWalk and ThreadWalk
+// rows fix the walk at every size). Each timed
 // iteration ends with the list complete on the device (find_neighbors synchronises), so wall-clock
 // time is the cost a solver step pays.
 //   fgn_bench_neighbor_search --benchmark_filter=... --benchmark_out=result.json
@@ -50,13 +51,17 @@ void timed_loop(benchmark::State& state, Context& ctx, F&& f) {
 
 using Sort = CellGrid::GpuSort;
 
-void run(benchmark::State& state, Backend backend, int what, bool single_pass = true, Sort sort = Sort::counting) {
+using Walk = NeighborList::GpuWalk;
+
+void run(benchmark::State& state, Backend backend, int what, bool single_pass = true, Sort sort = Sort::counting,
+         Walk walk = Walk::by_size) {
   if (!backend_usable(backend)) {
     state.SkipWithError("no usable CUDA GPU");
     return;
   }
   Setup s(backend, static_cast<std::size_t>(state.range(0)));
   s.list.set_single_pass(single_pass);
+  s.list.set_gpu_walk(walk);
   s.grid.set_gpu_sort(sort);
   auto bin = [&] { s.grid.bin_async(s.ctx, s.points.view(), 0); };
   auto list = [&] { find_neighbors(s.ctx, {s.points.view(), 0}, radius, {&s.grid}, s.list); };
@@ -116,6 +121,9 @@ void BM_BinCudaRadix(benchmark::State& s) { run(s, Backend::cuda, 1, true, Sort:
 void BM_ListCpu(benchmark::State& s) { run(s, Backend::cpu, 2); }
 void BM_ListCuda(benchmark::State& s) { run(s, Backend::cuda, 2); }
 void BM_ListCudaThreePass(benchmark::State& s) { run(s, Backend::cuda, 2, false); }
+// The two walks fixed, in three passes (where the thread walk always builds), across their crossover.
+void BM_ListCudaWarpWalk(benchmark::State& s) { run(s, Backend::cuda, 2, false, Sort::counting, Walk::warp); }
+void BM_ListCudaThreadWalk(benchmark::State& s) { run(s, Backend::cuda, 2, false, Sort::counting, Walk::thread); }
 
 // Sizes: 30k (31³), 1M (100³), 10M (215³). The CPU runs stop at 1M by default (10M takes seconds).
 // 250,047 and 262,144 points straddle detail::thread_walk_min_queries: a warp per query below, a
@@ -131,6 +139,12 @@ BENCHMARK(BM_BinCuda) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMilliseco
 BENCHMARK(BM_BinCudaRadix) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ListCuda) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ListCudaThreePass) FGN_SIZES_GPU->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ListCudaWarpWalk)
+    ->Arg(30000)->Arg(100000)->Arg(150000)->Arg(200000)->Arg(262144)->Arg(500000)->Arg(1000000)
+    ->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ListCudaThreadWalk)
+    ->Arg(30000)->Arg(100000)->Arg(150000)->Arg(200000)->Arg(262144)->Arg(500000)->Arg(1000000)
+    ->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RebuildCpu) FGN_SIZES_CPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_BinCpu) FGN_SIZES_CPU->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ListCpu) FGN_SIZES_CPU->UseManualTime()->Unit(benchmark::kMillisecond);

@@ -395,10 +395,10 @@ void build_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std:
 
 void count_and_scan_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq,
                               std::uint32_t q_offset, float r2, std::uint32_t* counts, std::uint32_t* offsets,
-                              unsigned long long* total) {
+                              unsigned long long* total, bool thread_walk) {
   cudaStream_t s = to_stream(ctx.stream());
   FGN_CUDA_CHECK(cudaMemsetAsync(total, 0, sizeof(unsigned long long), s));
-  if (gpu_thread_walk(nq)) {
+  if (thread_walk) {
     count_neighbors_thread_kernel<<<grid_size(std::size_t{nq} + 1, block_threads), block_threads, 0, s>>>(
         grids, q, nq, q_offset, r2, counts, total);
   } else {
@@ -411,10 +411,10 @@ void count_and_scan_neighbors(Context& ctx, const GridSetView& grids, const Vec3
 
 void fill_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset,
                     float r2, const std::uint32_t* offsets, std::uint32_t* indices, const unsigned long long* total,
-                    std::size_t capacity) {
+                    std::size_t capacity, bool thread_walk) {
   if (nq == 0) return;
   cudaStream_t s = to_stream(ctx.stream());
-  if (gpu_thread_walk(nq)) {
+  if (thread_walk) {
     fill_neighbors_thread_kernel<<<grid_size(nq, block_threads), block_threads, 0, s>>>(
         grids, q, nq, q_offset, r2, offsets, indices, total, capacity);
   } else {

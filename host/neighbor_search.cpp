@@ -101,21 +101,32 @@ void NeighborList::set_single_pass(bool on) {
   single_pass_ = on;
 }
 
+void NeighborList::set_gpu_walk(GpuWalk walk) {
+  FGN_EXPECTS(!pending_, "NeighborList::set_gpu_walk: a search is pending; resolve() it first");
+  gpu_walk_ = walk;
+}
+
+bool NeighborList::thread_walk() const {
+  return gpu_walk_ == GpuWalk::thread ||
+         (gpu_walk_ == GpuWalk::by_size && detail::gpu_thread_walk(static_cast<std::uint32_t>(rows_)));
+}
+
 // On the GPU: in one pass, or by count → scan → fill (a refill after growing needs only the fill,
 // the counts and offsets being those of the first attempt).
 void NeighborList::enqueue_cuda_build([[maybe_unused]] Context& ctx, [[maybe_unused]] bool refill) {
   [[maybe_unused]] const auto nq = static_cast<std::uint32_t>(rows_);
   [[maybe_unused]] const float r2 = radius_ * radius_;
-  if (detail::gpu_list_in_one_pass(single_pass_, nq)) {
+  if (in_one_pass()) {
     FGN_CUDA_CALL(detail::cuda::build_neighbors(ctx, grids_, queries_, nq, query_offset_, r2, offsets_.data(),
                                                 indices_.data(), scratch_.data(), indices_.capacity()));
     return;
   }
   if (!refill)
     FGN_CUDA_CALL(detail::cuda::count_and_scan_neighbors(ctx, grids_, queries_, nq, query_offset_, r2,
-                                                         counts_.data(), offsets_.data(), scratch_.data()));
+                                                         counts_.data(), offsets_.data(), scratch_.data(),
+                                                         thread_walk()));
   FGN_CUDA_CALL(detail::cuda::fill_neighbors(ctx, grids_, queries_, nq, query_offset_, r2, offsets_.data(),
-                                             indices_.data(), scratch_.data(), indices_.capacity()));
+                                             indices_.data(), scratch_.data(), indices_.capacity(), thread_walk()));
 }
 
 void find_neighbors_async(Context& ctx, QueryPoints queries, float radius,
@@ -141,7 +152,7 @@ void find_neighbors_async(Context& ctx, QueryPoints queries, float radius,
   out.offsets_.resize(nq + 1);
 
   if (ctx.is_cuda()) {
-    if (detail::gpu_list_in_one_pass(out.single_pass_, nq)) {
+    if (out.in_one_pass()) {
       out.scratch_.resize(detail::neighbor_scratch_words(nq));
     } else {
       out.counts_.resize(nq + 1);

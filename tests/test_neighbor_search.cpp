@@ -51,13 +51,14 @@ Box bounds_of(const std::vector<Vec3>& p) {
 // Self-query of one point set on the given backend; returns the rows as built (not sorted).
 // `single_pass` picks the GPU's list build (NeighborList::set_single_pass).
 Rows self_neighbors(Backend backend, const std::vector<Vec3>& pts, float radius, const GridSpec& spec,
-                    bool single_pass = true) {
+                    bool single_pass = true, NeighborList::GpuWalk walk = NeighborList::GpuWalk::by_size) {
   Context ctx(backend);
   auto dev = Buffer<Vec3>::from_host(pts, ctx.space());
   CellGrid grid(ctx.space(), spec);
   grid.bin_async(ctx, dev.view(), 0);
   NeighborList list(ctx.space());
   list.set_single_pass(single_pass);
+  list.set_gpu_walk(walk);
   find_neighbors(ctx, {dev.view(), 0}, radius, {&grid}, list);
   return list.rows_to_host();
 }
@@ -267,6 +268,28 @@ TEST(NeighborSearchCuda, LargeQuerySetsMatchCpu) {
   for (bool one : gpu_builds) {
     EXPECT_EQ(self_neighbors(Backend::cuda, pts, radius, spec, one), cpu) << build_name(one);
     EXPECT_EQ(two_set_query(Backend::cuda, boundary, pts, radius, spec, one), cpu_two) << build_name(one);
+  }
+}
+
+// Either walk fixed, whatever the size: a warp per query on a set past thread_walk_min_queries, a
+// thread per query on small sets (one pass asked: three passes then), and each on a crowded set and
+// on a single query.
+TEST(NeighborSearchCuda, BothWalksMatchCpuAtAnySize) {
+  FGN_REQUIRE_CUDA();
+  using Walk = NeighborList::GpuWalk;
+  const float radius = 0.03f;
+  const GridSpec spec = make_grid({0, 0, 0}, {1, 1, 1}, radius);
+  const auto large = test::random_points(detail::thread_walk_min_queries + 3000, {0, 0, 0}, {1, 1, 1}, 25);
+  const auto small = test::random_points(5000, {0, 0, 0}, {1, 1, 1}, 26);
+  const auto crowded = test::random_points(4000, {0.4f, 0.4f, 0.4f}, {0.46f, 0.46f, 0.46f}, 27);
+  const std::vector<Vec3> one{{0.5f, 0.5f, 0.5f}};
+  for (const auto* pts : {&large, &small, &crowded, &one}) {
+    const Rows cpu = self_neighbors(Backend::cpu, *pts, radius, spec);
+    for (const Walk walk : {Walk::warp, Walk::thread})
+      for (bool one_pass : gpu_builds)
+        EXPECT_EQ(self_neighbors(Backend::cuda, *pts, radius, spec, one_pass, walk), cpu)
+            << pts->size() << " points, " << (walk == Walk::warp ? "warp" : "thread") << " walk, "
+            << build_name(one_pass);
   }
 }
 

@@ -105,6 +105,13 @@ class NeighborList {
   // Not while a build is pending: its refill in resolve() needs the scratch of the build it began with.
   void set_single_pass(bool on);
   bool single_pass() const { return single_pass_; }
+  // How the GPU walks the query set (the same list either way): by its size (the default: a warp per
+  // query below detail::thread_walk_min_queries, a thread per query from it on), or always a warp, or
+  // always a thread per query (then in three passes whatever set_single_pass asks). Not while a build
+  // is pending.
+  enum class GpuWalk { by_size, warp, thread };
+  void set_gpu_walk(GpuWalk walk);
+  GpuWalk gpu_walk() const { return gpu_walk_; }
 
  private:
   friend void find_neighbors_async(Context&, QueryPoints, float, std::initializer_list<const CellGrid*>,
@@ -115,6 +122,10 @@ class NeighborList {
   // On the GPU: [0] the list's total; in one pass also the scan's tile counter and tile states.
   Buffer<unsigned long long> scratch_;
   bool single_pass_ = true;
+  GpuWalk gpu_walk_ = GpuWalk::by_size;
+  // The walk and the build of the present query set, from the two choices above and its size.
+  bool thread_walk() const;
+  bool in_one_pass() const { return single_pass_ && !thread_walk(); }
   std::size_t rows_ = 0, entries_ = 0;
   float radius_ = 0.f;
   // The last search, for a refill after growing.

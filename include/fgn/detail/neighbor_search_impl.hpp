@@ -39,10 +39,9 @@ inline std::size_t neighbor_scratch_words(std::uint32_t nq) {
 // chains suit small, latency-bound sets) below this many queries, and a thread per query from it on
 // (enough queries to fill the card; the cell-ordered queries read coalesced). The one-pass build is
 // a warp walk, so from this size on the list is built in three passes whatever
-// NeighborList::set_single_pass asks.
+// NeighborList::set_single_pass asks. (NeighborList::set_gpu_walk can fix either walk.)
 inline constexpr std::uint32_t thread_walk_min_queries = 1u << 18;
 inline bool gpu_thread_walk(std::uint32_t nq) { return nq >= thread_walk_min_queries; }
-inline bool gpu_list_in_one_pass(bool single_pass, std::uint32_t nq) { return single_pass && !gpu_thread_walk(nq); }
 
 namespace cuda {
 // counting: sorted by counting (CellGrid::GpuSort::counting), else by CUB's radix sort.
@@ -53,16 +52,16 @@ void bin_points(Context& ctx, const GridSpec& spec, const Vec3* points, std::uin
 void build_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset,
                      float r2, std::uint32_t* offsets, std::uint32_t* indices, unsigned long long* scratch,
                      std::size_t capacity);
-// The same in three passes (a warp or a thread per query, by thread_walk_min_queries):
+// The same in three passes, a thread per query (thread_walk) or a warp:
 // Writes counts and their sum (into *total, device memory), and the exclusive scan of counts into
 // offsets (nq + 1 entries). Enqueued only.
 void count_and_scan_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq,
                               std::uint32_t q_offset, float r2, std::uint32_t* counts, std::uint32_t* offsets,
-                              unsigned long long* total);
+                              unsigned long long* total, bool thread_walk);
 // Fills the list when its total (device) fits `capacity`; does nothing otherwise.
 void fill_neighbors(Context& ctx, const GridSetView& grids, const Vec3* q, std::uint32_t nq, std::uint32_t q_offset,
                     float r2, const std::uint32_t* offsets, std::uint32_t* indices, const unsigned long long* total,
-                    std::size_t capacity);
+                    std::size_t capacity, bool thread_walk);
 }  // namespace cuda
 
 }  // namespace fgn::detail
