@@ -695,6 +695,43 @@ std::vector<Motion> moving_bodies(const Scene& scene) {
 
 bool has_moving_boundaries(const Scene& scene) { return !moving_bodies(scene).empty(); }
 
+std::vector<std::string> thin_wall_warnings(const Scene& scene) {
+  const auto shape_name = [](Obstacle::Shape sh) {
+    switch (sh) {
+      case Obstacle::Shape::box: return "box";
+      case Obstacle::Shape::cylinder: return "cylinder";
+      case Obstacle::Shape::sphere: return "sphere";
+      default: return "mesh";
+    }
+  };
+  std::vector<std::string> out;
+  const float l0 = scene.physics.l0, two = 2.f * l0 * (1.f - 1e-4f);
+  const auto single_layer = [](int wall, int dummy) { return wall + dummy < 2; };
+  const std::string advice = ": fluid particles can pass between its particles; give it two particle layers or more";
+  if (scene.container.present && single_layer(scene.container.wall_layers, scene.container.dummy_layers))
+    out.push_back(scene.origin() + ": container: one particle layer (wall_layers + dummy_layers = 1)" + advice);
+  for (std::size_t j = 0; j < scene.obstacles.size(); ++j) {
+    const Obstacle& o = scene.obstacles[j];
+    const std::string name = detail::concat(scene.origin(), ": obstacles[", j, "] (", shape_name(o.shape), ")");
+    if (single_layer(o.wall_layers, o.dummy_layers)) {
+      out.push_back(name + ": one particle layer (wall_layers + dummy_layers = 1)" + advice);
+      continue;
+    }
+    std::string thin;
+    if (o.shape == Obstacle::Shape::box) {
+      const Vec3 d = o.box.max - o.box.min;
+      if (d.x < two) thin += "x";
+      if (d.y < two) thin += thin.empty() ? "y" : ", y";
+      if (d.z < two) thin += thin.empty() ? "z" : ", z";
+      if (!thin.empty()) thin = "less than 2 l0 across " + thin;
+    } else if ((o.shape == Obstacle::Shape::cylinder || o.shape == Obstacle::Shape::sphere) && o.radius < two) {
+      thin = detail::concat("radius ", o.radius, " m, less than 2 l0");
+    }
+    if (!thin.empty()) out.push_back(name + ": one particle thick (" + thin + ")" + advice);
+  }
+  return out;
+}
+
 std::size_t emitted_in_steps(const Scene& scene, std::int64_t steps) {
   std::size_t n = 0;
   if (steps <= 0) return 0;

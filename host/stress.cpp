@@ -23,6 +23,7 @@ std::string StressRun::verdict(const StressBounds& b) const {
   std::vector<std::string> why;
   if (!stable) why.push_back("unstable");
   if (max_outside > 0) why.push_back(std::to_string(max_outside) + " through a wall");
+  if (into_obstacles > 0) why.push_back(std::to_string(into_obstacles) + " into an obstacle");
   if (!count_conserved) why.push_back("particles lost");
   if (energy_checked && energy_growth > b.energy_growth) why.push_back("energy grew");
   if (max_interior_density_deviation > b.interior_density_deviation) why.push_back("density drifted");
@@ -49,6 +50,55 @@ std::size_t fluid_outside_container(const Scene& scene, Span<const Vec3> x) {
   return n;
 }
 
+namespace {
+float axis(const Vec3& v, int k) { return k == 0 ? v.x : k == 1 ? v.y : v.z; }
+}  // namespace
+
+bool obstacle_checked(const Obstacle& o) { return o.shape != Obstacle::Shape::mesh && !o.motion.moves(); }
+
+bool path_into_obstacle(const Obstacle& o, float l0, Vec3 from, Vec3 to) {
+  if (!obstacle_checked(o)) return false;
+  const float h = 0.5f * l0;
+  // [lo, hi] shrunk by h, or its midpoint where that would invert it.
+  const auto core = [h](float lo, float hi, float& a, float& b) {
+    a = lo + h;
+    b = hi - h;
+    if (a > b) a = b = 0.5f * (lo + hi);
+  };
+  switch (o.shape) {
+    case Obstacle::Shape::box: {
+      float t0 = 0.f, t1 = 1.f;  // the part of the path inside the core (slabs, bounds included)
+      for (int k = 0; k < 3; ++k) {
+        float lo, hi;
+        core(axis(o.box.min, k), axis(o.box.max, k), lo, hi);
+        const float a = axis(from, k), d = axis(to, k) - a;
+        if (d == 0.f) {
+          if (a < lo || a > hi) return false;
+          continue;
+        }
+        float ta = (lo - a) / d, tb = (hi - a) / d;
+        if (ta > tb) std::swap(ta, tb);
+        t0 = std::max(t0, ta);
+        t1 = std::min(t1, tb);
+        if (t0 > t1) return false;
+      }
+      return true;
+    }
+    case Obstacle::Shape::cylinder: {
+      float z0, z1;
+      core(o.z_min, o.z_max, z0, z1);
+      const float r = std::max(0.f, o.radius - h), dx = to.x - o.center.x, dy = to.y - o.center.y;
+      return to.z >= z0 && to.z <= z1 && dx * dx + dy * dy <= r * r;
+    }
+    case Obstacle::Shape::sphere: {
+      const float r = std::max(0.f, o.radius - h);
+      const Vec3 d = to - o.center;
+      return dot(d, d) <= r * r;
+    }
+    default: return false;
+  }
+}
+
 double fluid_energy(const Vec3& gravity, Span<const Vec3> x, Span<const Vec3> u) {
   double e = 0;
   for (std::size_t i = 0; i < x.size(); ++i)
@@ -66,8 +116,18 @@ struct Observer {
   Vec3 g;
   // Open-top containers: the ids of fluid particles seen above the walls' top (after any step).
   std::unordered_set<std::uint32_t> over_top;
+  // The ids of fluid particles seen in an obstacle's wall, and each particle's position after the
+  // step before (by id; `seen` marks those known: a particle's first step is judged by where it ends).
+  std::unordered_set<std::uint32_t> into_obstacles;
+  std::vector<Vec3> last;
+  std::vector<char> seen;
 
   bool tracks_over_top() const { return scene.container.present && scene.container.open_top; }
+  bool tracks_obstacles() const {
+    for (const Obstacle& o : scene.obstacles)
+      if (obstacle_checked(o)) return true;
+    return false;
+  }
 
   // Points in the container's own frame (where the scene builds it) at one time: a moving
   // container's fluid is judged against the walls where they are.
@@ -81,9 +141,11 @@ struct Observer {
     return {m.moves(), m.moves() ? motion_pose(m, time) : RigidPose{}};
   }
 
-  // After every step: the fluid particles now above the walls' top.
+  // After every step: the fluid particles now above the walls' top, and those whose path over the
+  // step went into an obstacle's wall.
   void track(const ParticleSet& ps, double time) {
-    if (!tracks_over_top()) return;
+    const bool obstacles = tracks_obstacles();
+    if (!tracks_over_top() && !obstacles) return;
     const std::size_t first = ps.fluid_begin(), n = ps.fluid_count();
     std::vector<Vec3> x(n);
     std::vector<std::uint32_t> id(n);
@@ -91,6 +153,24 @@ struct Observer {
       detail::copy_bytes(x.data(), MemorySpace::host, ps.position.data() + first, ps.space(), n * sizeof(Vec3));
       detail::copy_bytes(id.data(), MemorySpace::host, ps.id.data() + first, ps.space(), n * sizeof(std::uint32_t));
     }
+    if (obstacles) {
+      for (std::size_t i = 0; i < n; ++i) {
+        const std::uint32_t k = id[i];
+        if (k >= last.size()) {
+          last.resize(static_cast<std::size_t>(k) + 1);
+          seen.resize(static_cast<std::size_t>(k) + 1, 0);
+        }
+        const Vec3 from = seen[k] ? last[k] : x[i];
+        for (const Obstacle& o : scene.obstacles)
+          if (path_into_obstacle(o, scene.physics.l0, from, x[i])) {
+            into_obstacles.insert(k);
+            break;
+          }
+        last[k] = x[i];
+        seen[k] = 1;
+      }
+    }
+    if (!tracks_over_top()) return;
     const float top = scene.container.interior.max.z + 0.5f * scene.physics.l0;
     const ContainerFrame frame = container_frame(time);
     for (std::size_t i = 0; i < n; ++i)
@@ -105,6 +185,7 @@ struct Observer {
     c.time = time;
     c.removed = removed;
     c.emitted = emitted;
+    c.into_obstacles = into_obstacles.size();
     const std::size_t first = h.counts().boundary();
     c.fluid = h.size() - first;
     std::vector<Vec3> x(h.position.begin() + static_cast<std::ptrdiff_t>(first), h.position.end());
@@ -216,6 +297,7 @@ StressRun stress_rollout(Context& ctx, const Scene& scene, const StressSolver& s
     if (c.removed == 0 && c.emitted == 0) run.energy_growth = std::max(run.energy_growth, (c.energy - c0.energy) / scale);
   }
   run.fluid_final = run.checks.back().fluid;
+  run.into_obstacles = run.checks.back().into_obstacles;
   run.removed = run.checks.back().removed;
   return run;
 }
@@ -269,6 +351,13 @@ std::vector<HardCase> hard_cases(const Scene& base, bool quick) {
     o.dummy_layers = 0;
     h.scene.obstacles = {o};
     out.push_back(h);
+    // The same plate two particles thick: the thinnest wall without gaps between its particles.
+    HardCase two{"plate_two_layers", "the same dam collapse onto a plate two particles thick (1 wall + 1 dummy layer)",
+                 h.scene};
+    o.box.max.x = x + 2 * l0;
+    o.dummy_layers = 1;
+    two.scene.obstacles = {o};
+    out.push_back(two);
   }
   {
     HardCase h{"no_fluid", "a container without fluid", base};

@@ -303,6 +303,39 @@ TEST(SceneParse, ReadsEveryKeyOfTheFormat) {
   EXPECT_EQ(s.output.every, 5);
 }
 
+// Walls one particle thick (fluid passes between their particles) are named; two layers are not.
+TEST(SceneParse, WallsOneParticleThickAreWarnedOf) {
+  Scene s;
+  s.source = "t.json";
+  s.physics.l0 = 0.05f;
+  s.container.present = true;
+  s.container.interior = {{0, 0, 0}, {1, 1, 1}};
+  EXPECT_TRUE(thin_wall_warnings(s).empty());
+  Obstacle plate;
+  plate.box = {{0.5f, 0.f, 0.f}, {0.55f, 1.f, 0.3f}};  // one l0 across x
+  Obstacle slab = plate;
+  slab.box.max.x = 0.6f;  // two l0
+  Obstacle layer = slab;
+  layer.wall_layers = 1;
+  layer.dummy_layers = 0;
+  Obstacle ball;
+  ball.shape = Obstacle::Shape::sphere;
+  ball.center = {0.5f, 0.5f, 0.5f};
+  ball.radius = 0.08f;
+  s.obstacles = {plate, slab, layer, ball};
+  const std::vector<std::string> w = thin_wall_warnings(s);
+  ASSERT_EQ(w.size(), 3u);
+  EXPECT_NE(w[0].find("t.json: obstacles[0] (box): one particle thick (less than 2 l0 across x)"), std::string::npos)
+      << w[0];
+  EXPECT_NE(w[1].find("obstacles[2] (box): one particle layer"), std::string::npos) << w[1];
+  EXPECT_NE(w[2].find("obstacles[3] (sphere)"), std::string::npos) << w[2];
+  s.obstacles.clear();
+  s.container.wall_layers = 1;
+  s.container.dummy_layers = 0;
+  ASSERT_EQ(thin_wall_warnings(s).size(), 1u);
+  EXPECT_NE(thin_wall_warnings(s)[0].find("container"), std::string::npos);
+}
+
 TEST(SceneParse, DefaultsAndNameFromTheFileStem) {
   const Scene s = parse_scene(R"({"container": {"min": [0, 0, 0], "max": [1, 1, 1]}})", "some/dir/my_tank.json");
   EXPECT_EQ(s.name, "my_tank");

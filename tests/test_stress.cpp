@@ -121,6 +121,85 @@ TEST(Stress, HardCasesEndInAResultNotACrash) {
   }
 }
 
+// An obstacle's wall is entered where a path meets its shape shrunk by l0/2; a box thinner than l0
+// collapses to its mid-plane, so a plate is crossed, not entered.
+TEST(Stress, PathsIntoObstaclesOfEachShape) {
+  const float l0 = 0.05f;
+  Obstacle box;
+  box.box = {{0.2f, 0.2f, 0.2f}, {0.4f, 0.4f, 0.4f}};
+  const Vec3 mid{0.3f, 0.3f, 0.3f};
+  EXPECT_TRUE(path_into_obstacle(box, l0, mid, mid));
+  EXPECT_FALSE(path_into_obstacle(box, l0, {0.21f, 0.3f, 0.3f}, {0.21f, 0.3f, 0.3f}));  // within l0/2 of a face
+  EXPECT_TRUE(path_into_obstacle(box, l0, {0.1f, 0.3f, 0.3f}, {0.5f, 0.3f, 0.3f}));     // straight through
+  EXPECT_FALSE(path_into_obstacle(box, l0, {0.1f, 0.3f, 0.5f}, {0.5f, 0.3f, 0.5f}));    // above it
+  EXPECT_FALSE(path_into_obstacle(box, l0, {0.1f, 0.1f, 0.1f}, {0.19f, 0.19f, 0.19f}));
+  Obstacle plate = box;
+  plate.box.max.x = 0.2f + l0;  // one particle thick: the core is the plane x = 0.225
+  EXPECT_FALSE(path_into_obstacle(plate, l0, {0.21f, 0.3f, 0.3f}, {0.22f, 0.3f, 0.3f}));
+  EXPECT_TRUE(path_into_obstacle(plate, l0, {0.21f, 0.3f, 0.3f}, {0.24f, 0.3f, 0.3f}));
+  EXPECT_TRUE(path_into_obstacle(plate, l0, {0.26f, 0.3f, 0.3f}, {0.19f, 0.3f, 0.3f}));  // from the other side
+  EXPECT_FALSE(path_into_obstacle(plate, l0, {0.19f, 0.3f, 0.39f}, {0.26f, 0.3f, 0.39f}));  // over its core's top
+  Obstacle cyl;
+  cyl.shape = Obstacle::Shape::cylinder;
+  cyl.center = {0.5f, 0.5f, 0.f};
+  cyl.radius = 0.1f;
+  cyl.z_min = 0.f;
+  cyl.z_max = 0.3f;
+  EXPECT_TRUE(path_into_obstacle(cyl, l0, {0.f, 0.f, 0.f}, {0.56f, 0.5f, 0.1f}));
+  EXPECT_FALSE(path_into_obstacle(cyl, l0, {0.f, 0.f, 0.f}, {0.58f, 0.5f, 0.1f}));
+  EXPECT_FALSE(path_into_obstacle(cyl, l0, {0.f, 0.f, 0.f}, {0.5f, 0.5f, 0.29f}));
+  Obstacle sphere;
+  sphere.shape = Obstacle::Shape::sphere;
+  sphere.center = {0.5f, 0.5f, 0.5f};
+  sphere.radius = 0.1f;
+  EXPECT_TRUE(path_into_obstacle(sphere, l0, {0.f, 0.f, 0.f}, {0.5f, 0.5f, 0.43f}));
+  EXPECT_FALSE(path_into_obstacle(sphere, l0, {0.f, 0.f, 0.f}, {0.5f, 0.5f, 0.42f}));
+  // Not checked: a mesh, and an obstacle that moves.
+  Obstacle mesh = sphere;
+  mesh.shape = Obstacle::Shape::mesh;
+  EXPECT_FALSE(obstacle_checked(mesh));
+  EXPECT_FALSE(path_into_obstacle(mesh, l0, mid, {0.5f, 0.5f, 0.5f}));
+  Obstacle moving = box;
+  moving.motion.translation = Motion::Translation::oscillation;
+  EXPECT_FALSE(obstacle_checked(moving));
+  EXPECT_FALSE(path_into_obstacle(moving, l0, mid, mid));
+  EXPECT_TRUE(obstacle_checked(box));
+}
+
+// A lone particle thrown at a plate one particle thick: the rollout's count says whether it went
+// through (it is then past the plate's mid-plane or in it) or was held (it is then in front).
+TEST(Stress, AParticleThrownAtAPlateIsTracked) {
+  Scene s = tank();
+  s.fluid[0].box = {{0.125f, 0.125f, 0.125f}, {0.175f, 0.175f, 0.175f}};
+  VelocitySpec v;
+  v.value = {6.f, 0.f, 0.f};
+  s.fluid[0].velocity = v;
+  s.physics.gravity = {0.f, 0.f, 0.f};
+  Obstacle plate;
+  plate.box = {{0.4f, 0.025f, 0.025f}, {0.45f, 0.275f, 0.3f}};
+  plate.wall_layers = 1;
+  plate.dummy_layers = 0;
+  s.obstacles = {plate};
+  Context ctx(Backend::cpu);
+  const StressRun r = stress_rollout(ctx, s, StressSolver{}, 40, 40);
+  ASSERT_TRUE(r.stable) << r.failure;
+  ASSERT_EQ(r.checks.size(), 2u);
+  EXPECT_EQ(r.checks.front().into_obstacles, 0u);
+  EXPECT_EQ(r.checks.back().into_obstacles, r.into_obstacles);
+  MpsSolver solver(ctx, s, build_particles(s));
+  for (int k = 0; k < 40; ++k) solver.step();
+  const ParticleSet& ps = solver.particles();
+  ASSERT_EQ(ps.fluid_count(), 1u);
+  const Vec3 x = ps.position.to_host()[ps.fluid_begin()];
+  if (r.into_obstacles == 0) {
+    EXPECT_LT(x.x, 0.425f) << "went past the plate uncounted";
+  } else {
+    EXPECT_EQ(r.into_obstacles, 1u);
+    EXPECT_GE(x.x, 0.425f - 1e-4f);
+    EXPECT_NE(r.verdict(StressBounds{}).find("1 into an obstacle"), std::string::npos) << r.verdict(StressBounds{});
+  }
+}
+
 TEST(Stress, RefusesBadArguments) {
   Context ctx(Backend::cpu);
   EXPECT_THROW(stress_rollout(ctx, tank(), StressSolver{}, 5, 0), Error);

@@ -108,6 +108,7 @@ void print_text(const SceneInfo& info) {
             << "solver:      " << (s.solver.type == SolverSettings::Type::mps ? "mps" : "fgn") << ", "
             << s.run.steps << " steps, a frame every " << s.output.every << "\n";
   for (const std::string& m : motions_of(s)) std::cout << "moving:      " << m << "\n";
+  for (const std::string& w : thin_wall_warnings(s)) std::cout << "warning:     " << w << "\n";
   if (info.have_constants) {
     const LatticeConstants& k = info.constants;
     const double l0 = s.physics.l0;
@@ -140,6 +141,7 @@ void print_json(const SceneInfo& info) {
   };
   if (c.fluid > 0) j["fluid_bounds"] = box_json(info.fluid);
   j["moving"] = motions_of(s);
+  j["warnings"] = thin_wall_warnings(s);
   if (info.have_constants) {
     const LatticeConstants& k = info.constants;
     const double l0 = s.physics.l0;

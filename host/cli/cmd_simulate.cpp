@@ -537,6 +537,8 @@ int run_simulation(const SimulateOptions& o) {
   // A resumed run needs no initial lattice: its state and constants are the checkpoint's.
   const HostParticles initial = resuming ? HostParticles{} : build_particles(scene);
   const ParticleCounts counts = resuming ? resumed.state.particles.counts() : initial.counts();
+  if (!o.quiet)
+    for (const std::string& w : thin_wall_warnings(scene)) std::fprintf(stderr, "fgn simulate: warning: %s\n", w.c_str());
   Context ctx(backend);
   std::unique_ptr<Runner> run;
   if (solver == "fgn") {

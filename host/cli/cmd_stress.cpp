@@ -54,7 +54,7 @@ nlohmann::json run_json(const StressRun& r, const StressBounds& b) {
   nlohmann::json checks = nlohmann::json::array();
   for (const StressCheck& c : r.checks)
     checks.push_back({{"step", c.step}, {"time", c.time}, {"fluid", c.fluid}, {"removed", c.removed},
-                      {"outside", c.outside}, {"over_top", c.over_top}, {"max_speed", c.max_speed}, {"energy", c.energy},
+                      {"outside", c.outside}, {"over_top", c.over_top}, {"into_obstacles", c.into_obstacles}, {"max_speed", c.max_speed}, {"energy", c.energy},
                       {"interior_density_deviation", c.interior_density_deviation}});
   return {{"scene", r.scene},
           {"solver", r.solver},
@@ -70,6 +70,7 @@ nlohmann::json run_json(const StressRun& r, const StressBounds& b) {
           {"max_outside", r.max_outside},
           {"max_over_top", r.max_over_top},
           {"contained", r.contained},
+          {"into_obstacles", r.into_obstacles},
           {"max_speed", r.max_speed},
           {"energy_growth", r.energy_growth},
           {"energy_checked", r.energy_checked},
@@ -81,8 +82,8 @@ nlohmann::json run_json(const StressRun& r, const StressBounds& b) {
 
 std::string table_header() {
   return "| scene | solver | dt [ms] | steps | fluid (start → end, removed) | through walls | put back from walls | "
-         "over the top | max speed [m/s] | energy growth | bulk density dev. (max) | ms/step | result |\n"
-         "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+         "into obstacles | over the top | max speed [m/s] | energy growth | bulk density dev. (max) | ms/step | result |\n"
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
 }
 
 std::string table_row(const StressRun& r, const StressBounds& b) {
@@ -92,7 +93,7 @@ std::string table_row(const StressRun& r, const StressBounds& b) {
   return "| " + r.scene + " | " + r.solver + " | " + num(1e3 * r.dt) + " | " + steps + " | " +
          std::to_string(r.fluid_initial) + " → " + std::to_string(r.fluid_final) + ", " + std::to_string(r.removed) +
          " | " + std::to_string(r.max_outside) + " | " + std::to_string(r.contained) + " | " +
-         std::to_string(r.max_over_top) + " | " + num(r.max_speed) + " | " +
+         std::to_string(r.into_obstacles) + " | " + std::to_string(r.max_over_top) + " | " + num(r.max_speed) + " | " +
          (r.energy_checked ? num(r.energy_growth, "%.4f") : std::string("n/a (moving walls)")) + " | " +
          num(r.max_interior_density_deviation, "%.4f") + " | " +
          num(r.steps_done ? 1e3 * r.seconds / static_cast<double>(r.steps_done) : 0.0) + " | " + result + " |\n";
@@ -137,7 +138,9 @@ void run(const StressOptions& o) {
                    "beyond a container wall (more than l0/2 outside its interior) that had not been above the walls' top of an "
                    "open container (those splashed over the walls: 'over the top', tracked every step, not a failure; "
                    "those the solvers found inside a wall's layers and put back on its face: 'put back from walls', "
-                   "counted over all steps, not a failure), "
+                   "counted over all steps, not a failure), no fluid particle into a static obstacle's wall (its path over a "
+                   "step meets the obstacle shrunk by l0/2, a plate thinner than l0 collapsed to its mid-plane; tracked "
+                   "every step; meshes and moving obstacles not checked: 'into obstacles'), "
                    "fluid + removed = initial fluid + emitted, "
                    "energy growth ≤ " + num(bounds.energy_growth) + " (fluid energy per unit mass Σ(½|u|² − g·x) above "
                    "its start, as a fraction of N |g| h̄, h̄ the mean initial height above the floor; compared while "

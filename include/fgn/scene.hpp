@@ -200,6 +200,13 @@ HostParticles boundary_at_time(const Scene& scene, const BoundaryBodies& bodies,
 // Fluid particles the scene's emitters let in over the first `steps` steps.
 std::size_t emitted_in_steps(const Scene& scene, std::int64_t steps);
 
+// The scene's walls that are one particle thick somewhere, one line each naming it: a container or
+// obstacle with a single particle layer (wall_layers + dummy_layers = 1), a box obstacle less than
+// 2 l0 across an axis, a cylinder or sphere of radius under 2 l0. Fluid particles pass through such
+// a wall between its particles (`fgn stress hard`, thin_plate: hundreds with both solvers, none
+// through the same plate two particles thick). Empty when every wall is at least two particles thick.
+std::vector<std::string> thin_wall_warnings(const Scene& scene);
+
 // Reads and validates a scene file. Errors (fgn::Error) name the file, the key path and the value.
 Scene load_scene(const std::string& path);
 // Parses and validates a scene from JSON text. `origin` names it in error messages, becomes

@@ -43,6 +43,9 @@ struct StressCheck {  // one check of a rollout
   // Of the particles outside an open-top container, those that had been above the walls' top since
   // the start (splashed over the walls, not through them; tracked every step); not in `outside`.
   std::size_t over_top = 0;
+  // Fluid particles seen in a static obstacle's wall since the start (path_into_obstacle, tracked
+  // every step).
+  std::size_t into_obstacles = 0;
   double max_speed = 0;           // m/s
   double energy = 0;              // J/kg summed over fluid particles
   double interior_density_deviation = 0;
@@ -59,13 +62,15 @@ struct StressRun {
   std::size_t max_outside = 0;    // worst check
   std::size_t max_over_top = 0;   // worst check (splashes over an open top; not a failure)
   std::uint64_t contained = 0;    // put back from inside a container wall by the solvers, all steps
+  std::size_t into_obstacles = 0;  // fluid particles seen in a static obstacle's wall (the last check)
   double max_speed = 0;
   double energy_growth = 0;       // max over checks of (E − E0) / (N |g| h̄)
   bool energy_checked = true;     // false where moving boundaries do work on the fluid (no bound then)
   double max_interior_density_deviation = 0;
   bool count_conserved = true;    // fluid + removed == initial fluid at every check
   std::vector<StressCheck> checks;
-  // Stable, nothing through a wall, the count conserved, energy and density within the bounds.
+  // Stable, nothing through a wall or into an obstacle, the count conserved, energy and density
+  // within the bounds.
   bool passed(const StressBounds& b) const;
   std::string verdict(const StressBounds& b) const;  // "pass" or what failed
 };
@@ -73,6 +78,14 @@ struct StressRun {
 // Fluid particles more than l0/2 outside the container's interior (through a wall; the open top does
 // not count); 0 for a scene without a container.
 std::size_t fluid_outside_container(const Scene& scene, Span<const Vec3> x);
+// Whether a fluid particle moving from `from` to `to` in one step has gone into a static obstacle's
+// wall: the path meets the obstacle's core, its shape shrunk by l0/2 (the centres of its outermost
+// particle layer), where a box thinner than l0 along an axis collapses to its mid-plane (a plate one
+// particle thick is crossed, not entered). Boxes are checked along the whole path; cylinders and
+// spheres, at least l0 across, at its end. Meshes and moving obstacles are not checked
+// (obstacle_checked).
+bool obstacle_checked(const Obstacle& o);
+bool path_into_obstacle(const Obstacle& o, float l0, Vec3 from, Vec3 to);
 // Σ_i (½|u_i|² − g·x_i) over the particles, J/kg.
 double fluid_energy(const Vec3& gravity, Span<const Vec3> x, Span<const Vec3> u);
 
