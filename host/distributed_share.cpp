@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <optional>
 
 #include "fgn/detail/particle_ops.hpp"
 #include "fgn/error.hpp"
@@ -200,15 +201,15 @@ void DistributedBookkeeping::count(dist::StepStats& st, const RankShare& share, 
 StepHealth step_health(const dist::Communicator& comm, const Scene& scene, std::vector<dist::Particle>& fluid,
                        float limit, bool guard, bool failed) {
   StepHealth h;
-  detail::ContainOp walls{};
-  if (FluidBookkeeping::container_walls(scene, walls)) {  // the same on every rank: the sum is collective
+  if (std::optional<detail::ContainOp> walls = FluidBookkeeping::container_walls(scene)) {
+    // The same on every rank: the sum is collective.
     std::uint64_t contained = 0;
     if (!failed) {
       for (dist::Particle& q : fluid) {
-        walls.x = &q.x;
-        walls.u = &q.u;
-        walls.first = 0;
-        contained += walls(0);
+        walls->x = &q.x;
+        walls->u = &q.u;
+        walls->first = 0;
+        contained += (*walls)(0);
       }
     }
     h.contained = comm.sum(contained);

@@ -168,22 +168,19 @@ void FluidBookkeeping::restore() {
   ctx_.synchronize();
 }
 
-bool FluidBookkeeping::container_walls(const Scene& scene, detail::ContainOp& op) {
+std::optional<detail::ContainOp> FluidBookkeeping::container_walls(const Scene& scene) {
   const Container& c = scene.container;
-  if (!c.present || c.motion.moves()) return false;
+  if (!c.present || c.motion.moves()) return std::nullopt;
+  detail::ContainOp op{};
   op.lo = c.interior.min;
   op.hi = c.interior.max;
   op.margin = 0.5f * scene.physics.l0;  // the stress suite's "through a wall" (fgn/stress.hpp)
   op.band = (static_cast<float>(c.wall_layers + c.dummy_layers) + 0.5f) * scene.physics.l0;
   op.open_top = c.open_top;
-  return true;
+  return op;
 }
 
-void FluidBookkeeping::set_container(const Scene& scene) {
-  detail::ContainOp op{};
-  walls_.reset();
-  if (container_walls(scene, op)) walls_ = op;
-}
+void FluidBookkeeping::set_container(const Scene& scene) { walls_ = container_walls(scene); }
 
 void FluidBookkeeping::health_async() {
   if (walls_) {
@@ -206,7 +203,6 @@ float FluidBookkeeping::read_health(std::uint32_t* extra) {
   ctx_.synchronize();
   if (extra) *extra = staged[1];
   contained_last_ = walls_ ? staged[2] : 0u;
-  contained_total_ += contained_last_;
   return float_from_bits(staged[0]);
 }
 
@@ -220,7 +216,6 @@ void FluidBookkeeping::check(float max_speed, float limit, std::int64_t step, fl
     detail::copy_bytes(&clamped_last_, MemorySpace::host, info_.data(), ctx_.space(), sizeof(std::uint32_t),
                        ctx_.stream());
     ctx_.synchronize();
-    clamped_total_ += clamped_last_;
     return;
   }
   restore();

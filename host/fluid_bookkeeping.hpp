@@ -40,26 +40,24 @@ class FluidBookkeeping {
   // The scene's container walls are kept (detail::ContainOp) after each step, when the scene has a
   // static container. Off until called.
   void set_container(const Scene& scene);
-  // The walls' geometry of a scene's static container in `op` (its particle pointers left alone);
-  // false when the scene has none (no container, or a moving one).
-  static bool container_walls(const Scene& scene, detail::ContainOp& op);
+  // The walls' keeping of a scene's static container (its particle pointers unset); none when the
+  // scene has no container, or a moving one.
+  static std::optional<detail::ContainOp> container_walls(const Scene& scene);
   // Enqueues the walls' keeping (when set) and then the health value (largest fluid speed, +inf for
   // non-finite state) into device memory.
   void health_async();
   // Reads it (synchronises). `extra` is a second uint32 the caller had enqueued into extra_slot().
   float read_health(std::uint32_t* extra = nullptr);
-  // Particles put back from inside a container wall after the last step, and in all steps so far.
+  // Particles put back from inside a container wall after the last step.
   std::uint32_t contained_last() const { return contained_last_; }
-  std::uint64_t contained_total() const { return contained_total_; }
   std::uint32_t* extra_slot() { return info_.data() + 1; }
   // Throws SimulationError after restoring the snapshot when the step went bad. In guard mode a
   // finite state with particles faster than `limit` is kept, those particles slowed to `limit`.
   void check(float max_speed, float limit, std::int64_t step, float dt, const char* solver);
   void set_guard(bool on) { guard_ = on; }
   bool guard() const { return guard_; }
-  // Guard mode: particles slowed in the last check, and in all checks so far.
+  // Guard mode: particles slowed in the last check.
   std::uint32_t clamped_last() const { return clamped_last_; }
-  std::uint64_t clamped_total() const { return clamped_total_; }
   void restore();
   // Fluid particles removed since the start: outside the domain or in a sink (drained() of them).
   std::size_t removed() const { return removed_; }
@@ -93,10 +91,8 @@ class FluidBookkeeping {
   std::vector<Sink> sinks_;
   bool guard_ = false;
   std::uint32_t clamped_last_ = 0;
-  std::uint64_t clamped_total_ = 0;
   std::optional<detail::ContainOp> walls_;  // the container's, when they are kept
   std::uint32_t contained_last_ = 0;
-  std::uint64_t contained_total_ = 0;
 };
 
 }  // namespace fgn

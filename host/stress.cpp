@@ -116,18 +116,20 @@ struct Observer {
   Vec3 g;
   // Open-top containers: the ids of fluid particles seen above the walls' top (after any step).
   std::unordered_set<std::uint32_t> over_top;
-  // The ids of fluid particles seen in an obstacle's wall, and each particle's position after the
-  // step before (by id; `seen` marks those known: a particle's first step is judged by where it ends).
+  // The scene's obstacles that path_into_obstacle checks; the ids of fluid particles seen in their
+  // walls, and each particle's position after the step before (by id; `seen` marks those known: a
+  // particle's first step is judged by where it ends).
+  std::vector<Obstacle> obstacles;
   std::unordered_set<std::uint32_t> into_obstacles;
   std::vector<Vec3> last;
   std::vector<char> seen;
 
-  bool tracks_over_top() const { return scene.container.present && scene.container.open_top; }
-  bool tracks_obstacles() const {
-    for (const Obstacle& o : scene.obstacles)
-      if (obstacle_checked(o)) return true;
-    return false;
+  Observer(const Scene& s, Vec3 gravity) : scene(s), g(gravity) {
+    for (const Obstacle& o : s.obstacles)
+      if (obstacle_checked(o)) obstacles.push_back(o);
   }
+
+  bool tracks_over_top() const { return scene.container.present && scene.container.open_top; }
 
   // Points in the container's own frame (where the scene builds it) at one time: a moving
   // container's fluid is judged against the walls where they are.
@@ -144,8 +146,7 @@ struct Observer {
   // After every step: the fluid particles now above the walls' top, and those whose path over the
   // step went into an obstacle's wall.
   void track(const ParticleSet& ps, double time) {
-    const bool obstacles = tracks_obstacles();
-    if (!tracks_over_top() && !obstacles) return;
+    if (!tracks_over_top() && obstacles.empty()) return;
     const std::size_t first = ps.fluid_begin(), n = ps.fluid_count();
     std::vector<Vec3> x(n);
     std::vector<std::uint32_t> id(n);
@@ -153,7 +154,7 @@ struct Observer {
       detail::copy_bytes(x.data(), MemorySpace::host, ps.position.data() + first, ps.space(), n * sizeof(Vec3));
       detail::copy_bytes(id.data(), MemorySpace::host, ps.id.data() + first, ps.space(), n * sizeof(std::uint32_t));
     }
-    if (obstacles) {
+    if (!obstacles.empty()) {
       for (std::size_t i = 0; i < n; ++i) {
         const std::uint32_t k = id[i];
         if (k >= last.size()) {
@@ -161,7 +162,7 @@ struct Observer {
           seen.resize(static_cast<std::size_t>(k) + 1, 0);
         }
         const Vec3 from = seen[k] ? last[k] : x[i];
-        for (const Obstacle& o : scene.obstacles)
+        for (const Obstacle& o : obstacles)
           if (path_into_obstacle(o, scene.physics.l0, from, x[i])) {
             into_obstacles.insert(k);
             break;
@@ -259,7 +260,7 @@ StressRun stress_rollout(Context& ctx, const Scene& scene, const StressSolver& s
   run.dt = scene.physics.dt;
   run.steps_planned = steps;
   run.fluid_initial = initial.counts().fluid;
-  Observer obs{scene, {}, 0.f, scene.physics.gravity, {}};
+  Observer obs(scene, scene.physics.gravity);
   Vec3 lo, hi;
   initial.bounds(lo, hi);
   obs.floor_z = scene.container.present ? scene.container.interior.min.z : lo.z;

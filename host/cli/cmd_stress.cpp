@@ -54,7 +54,8 @@ nlohmann::json run_json(const StressRun& r, const StressBounds& b) {
   nlohmann::json checks = nlohmann::json::array();
   for (const StressCheck& c : r.checks)
     checks.push_back({{"step", c.step}, {"time", c.time}, {"fluid", c.fluid}, {"removed", c.removed},
-                      {"outside", c.outside}, {"over_top", c.over_top}, {"into_obstacles", c.into_obstacles}, {"max_speed", c.max_speed}, {"energy", c.energy},
+                      {"outside", c.outside}, {"over_top", c.over_top}, {"into_obstacles", c.into_obstacles},
+                      {"max_speed", c.max_speed}, {"energy", c.energy},
                       {"interior_density_deviation", c.interior_density_deviation}});
   return {{"scene", r.scene},
           {"solver", r.solver},
